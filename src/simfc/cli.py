@@ -1,0 +1,136 @@
+"""The ``simfc`` command: parse, load the scenario, call the library, print.
+
+Every flag lives here. Bad input of any kind (a scenario, an override, a flag) ends in one line
+on stderr naming the field and the reason, exit status 2, and nothing written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from simfc.errors import InputError
+
+EXIT_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise InputError("usage", message)
+
+
+def _add_run(sub: Any) -> None:
+    p = sub.add_parser("run", help="run one scenario and write its results")
+    p.add_argument("scenario", help="a built-in scenario name or a TOML file")
+    p.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: runs/NAME-seedSEED)"
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. --set timing.T0_s=0.2 (repeatable)",
+    )
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="simfc", description="SIMFC flocking control for UAV networks")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_run(sub)
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+    show = sub.add_parser("show", help="print a built-in scenario as TOML")
+    show.add_argument("name")
+    return parser
+
+
+def _progress_runner(quiet: bool) -> tuple[Callable[[float, float], None] | None, Any]:
+    """A rich progress bar that appears only for runs longer than about a second."""
+    if quiet:
+        return None, None
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    bar = Progress(
+        TextColumn("simulating"),
+        BarColumn(),
+        TextColumn("{task.fields[t]}"),
+        TimeRemainingColumn(),
+        transient=True,
+    )
+    state: dict[str, Any] = {"task": None, "start": time.perf_counter()}
+
+    def update(done: float, total: float) -> None:
+        if state["task"] is None:
+            if time.perf_counter() - state["start"] < 1.0:
+                return
+            bar.start()
+            state["task"] = bar.add_task("run", total=total, t="")
+        bar.update(state["task"], completed=done, t=f"{done:.0f}/{total:.0f} s")
+
+    return update, bar
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from simfc import report, scenario
+    from simfc.results import write_run
+    from simfc.simulation import build_world, simulate
+
+    sc = scenario.load(args.scenario, args.overrides)
+    build_world(sc)  # every input check before anything runs or is written
+    out = args.out or Path("runs") / f"{sc.scenario.name}-seed{sc.scenario.seed}"
+    progress, bar = _progress_runner(args.quiet)
+    try:
+        result = simulate(sc, progress)
+    finally:
+        if bar is not None:
+            bar.stop()
+    write_run(out, result)
+    if not args.quiet:
+        report.print_run(result.metrics, out)
+    return 0
+
+
+def cmd_scenarios(_: argparse.Namespace) -> int:
+    from simfc import scenario
+
+    for name in scenario.builtin_names():
+        first = scenario.builtin_text(name).splitlines()[0].lstrip("# ")
+        print(f"{name:12s} {first}")
+    return 0
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from simfc import scenario
+
+    sys.stdout.write(scenario.builtin_text(args.name))
+    return 0
+
+
+COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "run": cmd_run,
+    "scenarios": cmd_scenarios,
+    "show": cmd_show,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``simfc`` console script."""
+    try:
+        args = build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except InputError as exc:
+        print(f"simfc: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("simfc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

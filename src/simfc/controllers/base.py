@@ -1,0 +1,85 @@
+"""What a controller is given and what it returns.
+
+A controller is a pure function ``(obs, params) -> target velocity``: ``obs`` is what each UAV
+*knows* (never the true state of the world), one row per UAV, and the result is one target
+velocity ``(n, 3)`` per row. The simulator calls it once per control period for all UAVs at
+once; a field agent calls it with a single row. The root's row is ignored (the root flies its
+trajectory); rows without leader knowledge get a hold command (zero velocity).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from simfc.scenario import FlockingSection
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class FlockingParams:
+    """Controller parameters (paper eqs (1)-(8), Table 1).
+
+    Attributes:
+        r1: minimum safe distance R_min (m). r2: maximum link distance R_max (m).
+        k1, k2: speed reconciliation gains of eq. (6) (1/s).
+        v_max: speed limit of eq. (8) (m/s).
+    """
+
+    r1: float
+    r2: float
+    k1: float
+    k2: float
+    v_max: float
+
+    @classmethod
+    def from_section(cls, s: FlockingSection) -> FlockingParams:
+        return cls(r1=s.r1_m, r2=s.r2_m, k1=s.k1, k2=s.k2, v_max=s.v_max_mps)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What each controlled UAV knows at time ``t``; row i is UAV i.
+
+    Attributes:
+        pos: own position estimate ``(n, 3)`` (m).
+        vel: own velocity ``(n, 3)`` (m/s).
+        has_leader: ``(n,)`` True where leader knowledge exists.
+        leader_pos: the leader's last known position ``(n, 3)`` (m), at its time stamp.
+        leader_vel: the leader's last known velocity ``(n, 3)`` (m/s).
+        leader_omega: the leader's last known turn rate ``(n,)`` (rad/s).
+        leader_age: time since that state was valid ``(n,)`` (s), >= 0; eq. (9) predicts
+            across it.
+        pair_i: ``(p,)`` row of the UAV that knows of a neighbour.
+        pair_offset: ``(p, 3)`` known ``q_i - q_j`` (m).
+        pair_vel: ``(p, 3)`` known velocity of the neighbour j (m/s).
+        pair_threat: ``(p,)`` j is in i's threat set (eq. (3), or eq. (12) from RSS).
+    """
+
+    pos: FloatArray
+    vel: FloatArray
+    has_leader: BoolArray
+    leader_pos: FloatArray
+    leader_vel: FloatArray
+    leader_omega: FloatArray
+    leader_age: FloatArray
+    pair_i: IntArray
+    pair_offset: FloatArray
+    pair_vel: FloatArray
+    pair_threat: BoolArray
+
+    @property
+    def n(self) -> int:
+        return int(self.pos.shape[0])
+
+
+class Controller(Protocol):
+    """The controller signature."""
+
+    def __call__(self, obs: Observation, params: FlockingParams) -> FloatArray: ...

@@ -1,0 +1,117 @@
+"""The SIMFC flocking controller: paper Sec. III-B, eqs (3)-(9), Algorithm 1.
+
+For a follower i with leader L (vectorised over all rows at once):
+
+- follow potential (4): ``phi = (r1 - d_iL)^2`` below r1, 0 in ``[r1, r2]``,
+  ``(d_iL - r2)^2`` above r2, with ``d_iL = |q_i - q_L|``;
+- threat potential (5): ``phi_ij = (r1 - d_ij)^2`` for each j in the threat set (3)
+  ``T_i = {j : d_ij < r1}`` (the paper prints ``d_iL`` in (5); the text means ``d_ij``);
+- velocity (6): ``v'' = -k1 dphi/dq_i - k2 sum_j dphi_ij/dq_i``;
+- alignment (7): ``v''' = alpha v'' + v_L``;
+- speed limit (8): alpha is the largest value in [0, 1] with ``|alpha v'' + v_L| <= v_max``, in
+  closed form; when ``|v_L|`` alone exceeds v_max, alpha = 0 and v_L is clipped to v_max;
+- between leader updates, v_L and q_L are predicted from the last known speed, heading and
+  omega (9) over the state's age (Algorithm 1 lines 7-11).
+
+Potentials use 3-D distances (layers fly at different altitudes); the command is horizontal, as
+each UAV holds its layer's altitude (assumption d), and the dynamics add the altitude hold.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from simfc.controllers.base import BoolArray, FloatArray, FlockingParams, IntArray, Observation
+from simfc.trajectory import arc
+
+
+def predict_leader(obs: Observation) -> tuple[FloatArray, FloatArray]:
+    """Eq. (9): the leader's position and velocity now, from its last known state.
+
+    The speed ``|v_L0|`` and heading ``theta_0`` are the horizontal ones of the known velocity;
+    the vertical velocity is kept. Returns ``(q_L, v_L)``, both ``(n, 3)``.
+    """
+    if not np.any(obs.leader_age):
+        return obs.leader_pos, obs.leader_vel  # nothing to predict across
+    v0 = obs.leader_vel
+    speed = np.hypot(v0[:, 0], v0[:, 1])
+    heading = np.arctan2(v0[:, 1], v0[:, 0])
+    xy, vxy = arc(obs.leader_pos[:, :2], speed, heading, obs.leader_omega, obs.leader_age)
+    q = np.column_stack([xy, obs.leader_pos[:, 2] + v0[:, 2] * obs.leader_age])
+    v = np.column_stack([vxy, v0[:, 2]])
+    return q, v
+
+
+def follow_gradient(offset: FloatArray, r1: float, r2: float) -> FloatArray:
+    """Gradient of eq. (4) with respect to ``q_i``, given ``offset = q_i - q_L`` ``(n, 3)``."""
+    d = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+    dphi = np.where(d < r1, -2.0 * (r1 - d), np.where(d > r2, 2.0 * (d - r2), 0.0))
+    scale = np.divide(dphi, d, out=np.zeros_like(d), where=d > 0.0)
+    return offset * scale[:, None]
+
+
+def threat_gradient(
+    n: int, pair_i: IntArray, offset: FloatArray, threat: BoolArray, r1: float
+) -> FloatArray:
+    """Sum over the threat set of the gradients of eq. (5), per row, ``(n, 3)``.
+
+    Args:
+        n: number of rows. pair_i: ``(p,)`` row of each pair. offset: ``(p, 3)`` ``q_i - q_j``.
+        threat: ``(p,)`` bool, j in T_i. r1: the safe distance (m).
+    """
+    if len(pair_i) == 0 or not np.any(threat):
+        return np.zeros((n, 3))
+    idx = pair_i[threat]
+    off = offset[threat]
+    d = np.sqrt(np.einsum("ij,ij->i", off, off))
+    inside = d < r1
+    dphi = np.where(inside, -2.0 * (r1 - d), 0.0)
+    scale = np.divide(dphi, d, out=np.zeros_like(d), where=d > 0.0)
+    g = off * scale[:, None]
+    out = np.empty((n, 3))
+    for c in range(3):
+        out[:, c] = np.bincount(idx, weights=g[:, c], minlength=n)
+    return out
+
+
+def speed_limit_alpha(
+    v2: FloatArray, vL: FloatArray, v_max: float
+) -> tuple[FloatArray, FloatArray]:
+    """Eq. (8) in closed form.
+
+    The largest alpha in [0, 1] with ``|alpha v'' + v_L| <= v_max``: the larger root of
+    ``|v''|^2 a^2 + 2 (v''.v_L) a + |v_L|^2 - v_max^2 = 0``, capped at 1. Where ``|v_L|`` alone
+    exceeds v_max, alpha is 0 and v_L is scaled down to v_max.
+
+    Returns:
+        ``(alpha (n,), v_L (n, 3))`` with v_L clipped.
+    """
+    b2 = np.einsum("ij,ij->i", vL, vL)
+    over = b2 > v_max * v_max
+    vL = np.where(over[:, None], vL * (v_max / np.sqrt(np.maximum(b2, 1e-300)))[:, None], vL)
+    b2 = np.minimum(b2, v_max * v_max)
+    a2 = np.einsum("ij,ij->i", v2, v2)
+    ab = np.einsum("ij,ij->i", v2, vL)
+    c = b2 - v_max * v_max  # <= 0, so the discriminant is >= 0 and the larger root >= 0
+    disc = np.sqrt(np.maximum(ab * ab - a2 * c, 0.0))
+    root = np.divide(disc - ab, a2, out=np.ones_like(a2), where=a2 > 0.0)
+    alpha = np.where(over, 0.0, np.clip(root, 0.0, 1.0))
+    return alpha, vL
+
+
+def control(obs: Observation, params: FlockingParams) -> FloatArray:
+    """Algorithm 1 for every row: the target velocity ``v'''`` ``(n, 3)`` (horizontal)."""
+    qL, vL = predict_leader(obs)
+    grad = follow_gradient(obs.pos - qL, params.r1, params.r2)
+    v2 = -params.k1 * grad
+    if len(obs.pair_i):
+        v2 -= params.k2 * threat_gradient(
+            obs.n, obs.pair_i, obs.pair_offset, obs.pair_threat, params.r1
+        )
+    v2[:, 2] = 0.0
+    vL = vL.copy()
+    vL[:, 2] = 0.0
+    alpha, vL = speed_limit_alpha(v2, vL, params.v_max)
+    out = alpha[:, None] * v2 + vL
+    out[~obs.has_leader] = 0.0
+    return out

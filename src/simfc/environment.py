@@ -1,0 +1,45 @@
+"""Wind: a mean wind plus an Ornstein-Uhlenbeck gust per UAV ("random wind interference", V-A).
+
+The horizontal wind at UAV i is ``w_i(t) = w_mean + g_i(t)``. ``w_mean`` has speed ``mean_mps``
+and blows *toward* ``direction_deg`` (counter-clockwise from east, like every heading in simfc).
+Each gust ``g_i`` is an independent two-dimensional Ornstein-Uhlenbeck process with stationary
+standard deviation ``gust_sigma_mps`` per axis and correlation time ``gust_tau_s``, sampled
+exactly at the control period:
+
+    g(t + dt) = g(t) e^(-dt/tau) + sigma sqrt(1 - e^(-2 dt/tau)) xi,   xi ~ N(0, I).
+
+It starts in its stationary distribution, so there is no transient.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from simfc.scenario import WindSection
+
+FloatArray = NDArray[np.float64]
+
+
+def mean_wind(section: WindSection) -> FloatArray:
+    """The mean wind vector ``(2,)`` (m/s)."""
+    a = math.radians(section.direction_deg)
+    return section.mean_mps * np.array([math.cos(a), math.sin(a)])
+
+
+def initial_gusts(section: WindSection, n: int, rng: np.random.Generator) -> FloatArray:
+    """Gusts ``(n, 2)`` drawn from the stationary distribution."""
+    return section.gust_sigma_mps * rng.standard_normal((n, 2))
+
+
+def step_gusts(
+    section: WindSection, gust: FloatArray, dt: float, rng: np.random.Generator
+) -> FloatArray:
+    """The gusts ``dt`` later (exact OU transition)."""
+    if section.gust_sigma_mps == 0.0:
+        return gust
+    a = math.exp(-dt / section.gust_tau_s)
+    b = section.gust_sigma_mps * math.sqrt(1.0 - a * a)
+    return a * gust + b * rng.standard_normal(gust.shape)

@@ -1,0 +1,102 @@
+"""The paper's metrics, eqs (14)-(20), and the flocking-quality metrics SwarmLab reports.
+
+Definitions, with the fixes the paper's own numbers imply (``paper/tables/README.md``):
+
+- ``AD_i = d_{i+1} - d_i`` (14): the change of a follower-leader distance over one metric
+  interval ``dt`` (default 1 s; the paper's MAD of ~4 m needs about 1 s, not the control period);
+- ``TAD = sum |AD_i|`` (15): the plain sum telescopes to ``d_end - d_start``, so absolute values;
+- ``AAD = TAD / (N_t dt)`` (16), the flight time in the denominator;
+- ``MAD = max |AD_i|`` (17);
+- ``NTAD = sum_pairs TAD`` (18), ``NAAD = NTAD / (N_t dt)`` (19);
+- ``EECR = TAD / D_L`` (20), ``D_L`` the distance the root flew.
+
+Flocking quality: the order parameter ``|sum v_i| / sum |v_i|`` (1 when all fly alike), and the
+connectivity of the graph whose edges are the UAV pairs closer than r2: its number of connected
+components and its algebraic connectivity (the Laplacian's second-smallest eigenvalue, 0 when
+the graph is split).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+FloatArray = NDArray[np.float64]
+
+
+def adjust_distances(d: FloatArray) -> FloatArray:
+    """Eq. (14): ``AD`` ``(K, p)`` from distances sampled every metric interval ``(K + 1, p)``."""
+    return np.diff(d, axis=0)
+
+
+@dataclass(frozen=True)
+class PairMetrics:
+    """Eqs (15)-(17), (20) per follower-leader pair, each ``(p,)``."""
+
+    TAD: FloatArray
+    AAD: FloatArray
+    MAD: FloatArray
+    EECR: FloatArray
+
+
+def pair_metrics(d: FloatArray, dt: float, D_L: float) -> PairMetrics:
+    """TAD, AAD, MAD and EECR of each pair from its distances ``(K + 1, p)`` every ``dt``."""
+    ad = np.abs(adjust_distances(d))
+    n_t = ad.shape[0]
+    tad = ad.sum(axis=0)
+    flight = n_t * dt
+    return PairMetrics(
+        TAD=tad,
+        AAD=tad / flight if flight > 0 else np.zeros_like(tad),
+        MAD=ad.max(axis=0) if n_t else np.zeros_like(tad),
+        EECR=tad / D_L if D_L > 0 else np.full_like(tad, np.nan),
+    )
+
+
+def network_totals(pm: PairMetrics, n_intervals: int, dt: float) -> tuple[float, float]:
+    """Eqs (18)-(19): ``(NTAD, NAAD)``."""
+    ntad = float(pm.TAD.sum())
+    flight = n_intervals * dt
+    return ntad, (ntad / flight if flight > 0 else 0.0)
+
+
+def order_parameter(vel: FloatArray) -> float:
+    """Velocity alignment ``|sum v_i| / sum |v_i|`` in [0, 1] (horizontal velocities)."""
+    v = vel[:, :2]
+    total = float(np.sum(np.hypot(v[:, 0], v[:, 1])))
+    if total == 0.0:
+        return 1.0
+    s = v.sum(axis=0)
+    return float(np.hypot(s[0], s[1]) / total)
+
+
+def link_graph(pos: FloatArray, r2: float) -> coo_matrix:
+    """Adjacency (symmetric, sparse) of the pairs closer than ``r2``."""
+    n = len(pos)
+    pairs = cKDTree(pos).query_pairs(r2, output_type="ndarray")
+    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    return coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+
+
+def connectivity(pos: FloatArray, r2: float, max_uavs: int) -> tuple[int, float]:
+    """``(components, algebraic connectivity)`` of the r2-link graph.
+
+    The algebraic connectivity is NaN above ``max_uavs`` UAVs (a dense eigenproblem).
+    """
+    adj = link_graph(pos, r2)
+    comps, _ = connected_components(adj, directed=False)
+    n = len(pos)
+    if n < 2:
+        return int(comps), 0.0
+    if n > max_uavs:
+        return int(comps), float("nan")
+    a = adj.toarray()
+    lap = np.diag(a.sum(axis=1)) - a
+    ev = np.linalg.eigvalsh(lap)
+    return int(comps), float(max(ev[1], 0.0)) if comps == 1 else 0.0
