@@ -195,6 +195,118 @@ class TimingSection(_Model):
         return self
 
 
+class GnssSection(_Model):
+    """``[sensing.gnss]``: a low-precision GNSS receiver (Sec. IV-A).
+
+    The fix error per axis (horizontal) is a slowly varying bias (first-order Gauss-Markov with
+    standard deviation ``bias_sigma_m`` and correlation time ``bias_tau_s``) plus white noise
+    ``noise_sigma_m``; a fix is taken every ``update_s``. Defaults: a consumer L1 receiver
+    (about 2.5 m CEP), 5 Hz.
+    """
+
+    bias_sigma_m: NonNegFloat = 1.5
+    bias_tau_s: PositiveFloat = 60.0
+    noise_sigma_m: NonNegFloat = 0.5
+    update_s: PositiveFloat = 0.2
+
+
+class RssSection(_Model):
+    """``[sensing.rss]``: Wi-Fi RSS ranging, eqs (11)-(13).
+
+    ``RSS = A - 10 q log10(d) + w``, ``w ~ N(0, shadowing_sigma_db^2)`` per packet. The defaults
+    are free-space-like air-to-air values: A is the RSS at 1 m for 20 dBm transmit power,
+    ``20 - 20 log10(4 pi / lambda)``: -20.0 dBm at 2.4 GHz and -26.4 dBm at 5.2 GHz, with
+    q = 2.0 and 2 dB shadowing. ``ewma_weight`` is the alpha of eq. (13).
+    """
+
+    A_2g4_dbm: float = -20.0
+    A_5g_dbm: float = -26.4
+    q: PositiveFloat = 2.0
+    shadowing_sigma_db: NonNegFloat = 2.0
+    ewma_weight: Annotated[float, Field(gt=0.0, le=1.0)] = 0.3
+
+
+class SensingSection(_Model):
+    """``[sensing]``: ``mode = "realistic"`` (knowledge from messages, GNSS and RSS) or
+    ``"ideal"`` (every UAV knows the true state of its leader and neighbours: the ablation).
+
+    ``rss_fusion_m``: below this GNSS-estimated distance the RSS range replaces the GNSS one
+    (the paper: RSS "when the distance is less than r2"; ``None`` means r2).
+    ``leader_timeout_s``: a follower that has heard nothing from its leader for this long
+    holds its position.
+    """
+
+    mode: Literal["realistic", "ideal"] = "realistic"
+    gnss: GnssSection = GnssSection()
+    rss: RssSection = RssSection()
+    rss_fusion_m: PositiveFloat | None = None
+    leader_timeout_s: PositiveFloat = 15.0
+
+
+class ProtocolSection(_Model):
+    """``[protocol]``: Algorithm 2's state-change test and the message sizes.
+
+    A leader's flying state has changed when its turn rate moved by more than
+    ``omega_threshold_radps`` or its speed by more than ``speed_threshold_mps`` since its last
+    broadcast. Followers also send a presence beacon on their cluster channel every
+    ``beacon_s`` (0: never), so that siblings can range them by RSS before they are threats.
+    Sizes are the UDP payloads of the wire format (``docs/wire-format.md``).
+    """
+
+    omega_threshold_radps: PositiveFloat = 0.02
+    speed_threshold_mps: PositiveFloat = 0.5
+    beacon_s: NonNegFloat = 1.0
+    status_bytes: Annotated[int, Field(ge=1)] = 64
+    location_bytes: Annotated[int, Field(ge=1)] = 48
+    ping_bytes: Annotated[int, Field(ge=1)] = 64
+
+
+class ChannelSection(_Model):
+    """``[network.channel]``: constants of the fast statistical Wi-Fi model (``network/channel``).
+
+    See ``docs/network.md`` for each one's meaning and source.
+    """
+
+    noise_floor_dbm: float = -95.0
+    cs_threshold_dbm: float = -82.0
+    rate_2g4_mbps: PositiveFloat = 6.0
+    rate_5g_mbps: PositiveFloat = 6.0
+    sinr_50_db: float = 5.0
+    sinr_slope_db: PositiveFloat = 1.0
+    slot_us: PositiveFloat = 9.0
+    difs_us: PositiveFloat = 34.0
+    cw_min: Annotated[int, Field(ge=1)] = 15
+    retry_limit: Annotated[int, Field(ge=0)] = 7
+    queue_packets: Annotated[int, Field(ge=1)] = 50
+    cluster_channels: list[int] | None = None
+    backbone_channel: int = 1
+    hello_s: PositiveFloat = 2.0
+    tc_s: PositiveFloat = 5.0
+    neighbor_hold_s: PositiveFloat = 6.0
+    hello_bytes: Annotated[int, Field(ge=1)] = 48
+    tc_bytes: Annotated[int, Field(ge=1)] = 64
+
+
+class NetworkSection(_Model):
+    """``[network]``: which backend carries the messages (``ideal``, ``channel``, ``ns3``)."""
+
+    backend: str = "channel"
+    channel: ChannelSection = ChannelSection()
+
+
+class PingAllSection(_Model):
+    """``[pingall]``: every UAV pings every other UAV every ``interval_s`` (Sec. V-A).
+
+    A ping is lost when the request or the reply is lost, or the reply is not back within
+    ``timeout_s``. ``enabled = false`` turns the application off.
+    """
+
+    enabled: bool = True
+    interval_s: PositiveFloat = 1.0
+    timeout_s: PositiveFloat = 1.0
+    start_s: NonNegFloat = 0.0
+
+
 class MetricsSection(_Model):
     """``[metrics]``: the metric interval of eqs (14)-(20) and what is recorded.
 
@@ -222,6 +334,10 @@ class Scenario(_Model):
     wind: WindSection = WindSection()
     vehicle: VehicleSection = VehicleSection()
     timing: TimingSection = TimingSection()
+    sensing: SensingSection = SensingSection()
+    protocol: ProtocolSection = ProtocolSection()
+    network: NetworkSection = NetworkSection()
+    pingall: PingAllSection = PingAllSection()
     metrics: MetricsSection = MetricsSection()
 
     @model_validator(mode="after")

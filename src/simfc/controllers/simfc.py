@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from simfc.controllers import ControllerSpec
 from simfc.controllers.base import BoolArray, FloatArray, FlockingParams, IntArray, Observation
 from simfc.trajectory import arc
 
@@ -115,3 +116,6 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
     out = alpha[:, None] * v2 + vL
     out[~obs.has_leader] = 0.0
     return out
+
+
+SPEC = ControllerSpec(control=control)
