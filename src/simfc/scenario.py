@@ -247,14 +247,15 @@ class ProtocolSection(_Model):
     """``[protocol]``: Algorithm 2's state-change test and the message sizes.
 
     A leader's flying state has changed when its turn rate moved by more than
-    ``omega_threshold_radps`` or its speed by more than ``speed_threshold_mps`` since its last
-    broadcast. Followers also send a presence beacon on their cluster channel every
+    ``omega_threshold_radps`` (default: a standard-rate turn, 3 deg/s, the smallest manoeuvre
+    aviation names) or its speed by more than ``speed_threshold_mps`` (10 % of the paper's
+    cruise speed) since its last broadcast; gust noise stays below both. Followers also send a presence beacon on their cluster channel every
     ``beacon_s`` (0: never), so that siblings can range them by RSS before they are threats.
     Sizes are the UDP payloads of the wire format (``docs/wire-format.md``).
     """
 
-    omega_threshold_radps: PositiveFloat = 0.02
-    speed_threshold_mps: PositiveFloat = 0.5
+    omega_threshold_radps: PositiveFloat = 0.0524  # a standard-rate turn, 3 deg/s
+    speed_threshold_mps: PositiveFloat = 1.0
     beacon_s: NonNegFloat = 1.0
     status_bytes: Annotated[int, Field(ge=1)] = 64
     location_bytes: Annotated[int, Field(ge=1)] = 48
@@ -298,10 +299,12 @@ class PingAllSection(_Model):
     """``[pingall]``: every UAV pings every other UAV every ``interval_s`` (Sec. V-A).
 
     A ping is lost when the request or the reply is lost, or the reply is not back within
-    ``timeout_s``. ``enabled = false`` turns the application off.
+    ``timeout_s``. ``enabled = false`` turns the application off. ``peers``: every other UAV
+    (unset, the paper), or k random peers per UAV (for big swarms).
     """
 
     enabled: bool = True
+    peers: Annotated[int, Field(ge=1)] | None = None
     interval_s: PositiveFloat = 1.0
     timeout_s: PositiveFloat = 1.0
     start_s: NonNegFloat = 0.0

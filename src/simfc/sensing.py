@@ -1,22 +1,46 @@
 """Sensing: what each UAV knows, built into the controller's :class:`Observation`.
 
-``ideal`` sensing gives every UAV the true current state of its leader (age 0) and the true
-offsets of its neighbours, with the threat set by eq. (3), ``d_ij < r1``. It is the
-perfect-knowledge path, kept for ablation and as the reference the realistic path is compared
-with.
+Two modes (``[sensing] mode``):
+
+- ``ideal``: every UAV knows the true current state of its leader (age 0) and the true offsets of
+  its neighbours; the threat set is eq. (3), ``d_ij < r1``. The ablation and the reference.
+- ``realistic`` (Sec. IV-A): a UAV knows
+  * its own position from a low-precision GNSS receiver (:class:`Gnss`: a slowly varying bias
+    plus white noise, a fix every ``update_s``, dead-reckoned with its own velocity between
+    fixes) and its own velocity (the autopilot's estimate, taken as exact);
+  * its leader's last received status (position, velocity, omega, time stamp), predicted across
+    the gap by eq. (9) in the controller;
+  * the last received position and velocity of each neighbour that it heard from;
+  * the smoothed RSS of every UAV whose frames reach it: every delivery gives an RSS sample of
+    its last-hop sender, smoothed by the EWMA of eq. (13).
+
+  Fusion, as the paper says: the *direction* to a neighbour or the leader comes from the GNSS
+  positions; the *distance* is the RSS range of eq. (11) when the GNSS-derived distance is below
+  ``rss_fusion_m`` (default r2) and a fresh RSS estimate exists, else the GNSS distance. The
+  threat set is eq. (12): ``ERSS_ij >= RSS_max``, RSS_max the mean RSS at r1 on that link's band.
+
+Knowledge of neighbours is a table of directed pairs ``(i, j)`` kept sorted by the key
+``i * n + j``, so every update is a handful of vectorised searches and merges.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from simfc.controllers.base import Observation
+from simfc.network.propagation import BAND_2G4, distance_m, rss_dbm
+from simfc.scenario import GnssSection, RssSection, SensingSection
 from simfc.swarm import SwarmState
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
+
+RSS_FRESH_S = 5.0  # an RSS estimate older than this is not used for ranging
 
 
 def ideal_observation(
@@ -50,3 +74,366 @@ def ideal_observation(
         pair_vel=state.vel[pair_j],
         pair_threat=d2 < r1 * r1,
     )
+
+
+# --------------------------------------------------------------------------- GNSS
+
+
+@dataclass(frozen=True)
+class Gnss:
+    """GNSS receivers of all UAVs.
+
+    Attributes:
+        bias: ``(n, 2)`` current horizontal bias (m), first-order Gauss-Markov.
+        fix: ``(n, 3)`` last fix (m); the altitude comes from the barometer, taken as exact.
+        t_fix: time of the last fix (s); all receivers fix together every ``update_s``.
+    """
+
+    bias: FloatArray
+    fix: FloatArray
+    t_fix: float
+
+    @classmethod
+    def start(cls, section: GnssSection, pos: FloatArray, rng: np.random.Generator) -> Gnss:
+        bias = section.bias_sigma_m * rng.standard_normal((len(pos), 2))
+        g = cls(bias=bias, fix=pos.copy(), t_fix=-np.inf)
+        return g.take_fix(section, 0.0, pos, rng)
+
+    def take_fix(
+        self, section: GnssSection, t: float, pos: FloatArray, rng: np.random.Generator
+    ) -> Gnss:
+        """A new fix at ``t`` of the true positions ``pos``; the bias moves on first."""
+        dt = t - self.t_fix if np.isfinite(self.t_fix) else 0.0
+        a = float(np.exp(-dt / section.bias_tau_s))
+        bias = a * self.bias + section.bias_sigma_m * np.sqrt(1.0 - a * a) * rng.standard_normal(
+            self.bias.shape
+        )
+        fix = pos.copy()
+        fix[:, :2] += bias + section.noise_sigma_m * rng.standard_normal(self.bias.shape)
+        return Gnss(bias=bias, fix=fix, t_fix=t)
+
+    def step(
+        self, section: GnssSection, t: float, pos: FloatArray, rng: np.random.Generator
+    ) -> Gnss:
+        """Take a fix if one is due at ``t``."""
+        if t + 1e-9 >= self.t_fix + section.update_s:
+            return self.take_fix(section, t, pos, rng)
+        return self
+
+    def estimate(self, t: float, vel: FloatArray, true_z: FloatArray) -> FloatArray:
+        """Own position estimate ``(n, 3)``: the fix dead-reckoned to ``t`` with ``vel``."""
+        est = self.fix + vel * (t - self.t_fix)
+        est[:, 2] = true_z
+        return est
+
+
+# --------------------------------------------------------------------------- RSS
+
+
+def ewma(previous: FloatArray, sample: FloatArray, weight: float) -> FloatArray:
+    """Eq. (13): ``ERSS_i = (1 - a) ERSS_{i-1} + a SRSS_i``; NaN ``previous`` means no history."""
+    return np.where(np.isnan(previous), sample, (1.0 - weight) * previous + weight * sample)
+
+
+def rss_max_dbm(rss: RssSection, band: IntArray, r1: float) -> FloatArray:
+    """RSS_max of eq. (12): the mean RSS at r1 on each band."""
+    A = np.where(band == BAND_2G4, rss.A_2g4_dbm, rss.A_5g_dbm)
+    return rss_dbm(np.full(len(band), r1), A, rss.q)
+
+
+def rss_range_m(rss: RssSection, erss: FloatArray, band: IntArray) -> FloatArray:
+    """Eq. (11) on smoothed RSS: the distance each estimate implies (m)."""
+    A = np.where(band == BAND_2G4, rss.A_2g4_dbm, rss.A_5g_dbm)
+    return distance_m(erss, A, rss.q)
+
+
+# --------------------------------------------------------------------------- knowledge
+
+
+@dataclass(frozen=True)
+class Knowledge:
+    """What every UAV knows besides its own state.
+
+    Leader (per UAV, ``(n, ...)``): ``leader_pos`` the leader's position as this UAV placed it
+    at ``leader_stamp`` (GNSS direction, fused distance), ``leader_vel``, ``leader_omega``.
+    Neighbour table (directed pairs, sorted by ``key = i * n + j``): ``nb_pos``/``nb_vel`` the
+    position and velocity j reported (at ``nb_stamp``; NaN stamp: never), ``erss`` the smoothed
+    RSS of j at i (NaN: none) measured at ``rss_stamp``, ``band`` the link's band.
+    """
+
+    n: int
+    leader_pos: FloatArray
+    leader_vel: FloatArray
+    leader_omega: FloatArray
+    leader_stamp: FloatArray
+    key: IntArray
+    nb_pos: FloatArray
+    nb_vel: FloatArray
+    nb_stamp: FloatArray
+    erss: FloatArray
+    rss_stamp: FloatArray
+    band: IntArray
+
+    @classmethod
+    def empty(cls, n: int) -> Knowledge:
+        return cls(
+            n=n,
+            leader_pos=np.zeros((n, 3)),
+            leader_vel=np.zeros((n, 3)),
+            leader_omega=np.zeros(n),
+            leader_stamp=np.full(n, -np.inf),
+            key=np.zeros(0, dtype=np.int64),
+            nb_pos=np.zeros((0, 3)),
+            nb_vel=np.zeros((0, 3)),
+            nb_stamp=np.zeros(0),
+            erss=np.zeros(0),
+            rss_stamp=np.zeros(0),
+            band=np.zeros(0, dtype=np.int64),
+        )
+
+    def with_keys(self, keys: IntArray, band: IntArray) -> tuple[Knowledge, IntArray]:
+        """This table with ``keys`` present (new rows empty); returns it and the keys' rows."""
+        new = np.setdiff1d(keys, self.key, assume_unique=False)
+        kn = self
+        if len(new):
+            ub, first = np.unique(keys, return_index=True)
+            new_band = band[first][np.searchsorted(ub, new)]
+            allk = np.concatenate([self.key, new])
+            order = np.argsort(allk, kind="stable")
+            m = len(new)
+
+            def grow(a: Any, fill: float) -> Any:
+                pad = np.full((m, *a.shape[1:]), fill, dtype=a.dtype)
+                return np.concatenate([a, pad])[order]
+
+            kn = replace(
+                self,
+                key=allk[order],
+                nb_pos=grow(self.nb_pos, 0.0),
+                nb_vel=grow(self.nb_vel, 0.0),
+                nb_stamp=grow(self.nb_stamp, np.nan),
+                erss=grow(self.erss, np.nan),
+                rss_stamp=grow(self.rss_stamp, np.nan),
+                band=np.concatenate([self.band, new_band])[order],
+            )
+        return kn, np.searchsorted(kn.key, keys)
+
+    def forget(self, t: float, horizon_s: float) -> Knowledge:
+        """Drop neighbours heard from (by message or RSS) longer ago than ``horizon_s``."""
+        seen = np.fmax(
+            np.nan_to_num(self.nb_stamp, nan=-np.inf), np.nan_to_num(self.rss_stamp, nan=-np.inf)
+        )
+        keep = seen >= t - horizon_s
+        if bool(np.all(keep)):
+            return self
+        return replace(
+            self,
+            key=self.key[keep],
+            nb_pos=self.nb_pos[keep],
+            nb_vel=self.nb_vel[keep],
+            nb_stamp=self.nb_stamp[keep],
+            erss=self.erss[keep],
+            rss_stamp=self.rss_stamp[keep],
+            band=self.band[keep],
+        )
+
+
+def initial_leader_knowledge(kn: Knowledge, state: SwarmState, leader: IntArray) -> Knowledge:
+    """Knowledge at take-off: each UAV knows its leader's true state at ``state.t``."""
+    return replace(
+        kn,
+        leader_pos=state.pos[leader].copy(),
+        leader_vel=state.vel[leader].copy(),
+        leader_omega=state.omega[leader].copy(),
+        leader_stamp=np.full(kn.n, state.t),
+    )
+
+
+def update_rss(
+    kn: Knowledge,
+    dst: IntArray,
+    hop_src: IntArray,
+    rss: FloatArray,
+    t: FloatArray,
+    band: IntArray,
+    weight: float,
+) -> Knowledge:
+    """Feed RSS samples (one per delivery) into the EWMA of each (receiver, last-hop sender)."""
+    if len(dst) == 0:
+        return kn
+    keys = dst * kn.n + hop_src
+    order = np.lexsort((t, keys))
+    keys, rss, t, band = keys[order], rss[order], t[order], band[order]
+    kn, rows = kn.with_keys(keys, band)
+    erss, stamp = kn.erss.copy(), kn.rss_stamp.copy()
+    # samples of one pair in one step are applied in time order, one rank at a time
+    start = np.r_[0, np.flatnonzero(np.diff(keys)) + 1]
+    rank = np.arange(len(keys)) - np.repeat(start, np.diff(np.r_[start, len(keys)]))
+    for r in range(int(rank.max()) + 1):
+        sel = rank == r
+        rr = rows[sel]
+        erss[rr] = ewma(erss[rr], rss[sel], weight)
+        stamp[rr] = t[sel]
+    return replace(kn, erss=erss, rss_stamp=stamp)
+
+
+def update_neighbors(
+    kn: Knowledge,
+    dst: IntArray,
+    src: IntArray,
+    pos: FloatArray,
+    vel: FloatArray,
+    stamp: FloatArray,
+    band: IntArray,
+) -> Knowledge:
+    """Store reported neighbour states (newest wins) for each (receiver, sender)."""
+    if len(dst) == 0:
+        return kn
+    keys = dst * kn.n + src
+    order = np.lexsort((stamp, keys))
+    keys, pos, vel, stamp, band = keys[order], pos[order], vel[order], stamp[order], band[order]
+    last = np.r_[np.flatnonzero(np.diff(keys)), len(keys) - 1]
+    keys, pos, vel, stamp, band = keys[last], pos[last], vel[last], stamp[last], band[last]
+    kn, rows = kn.with_keys(keys, band)
+    newer = ~(kn.nb_stamp[rows] >= stamp)  # NaN (never) counts as older
+    rows, pos, vel, stamp = rows[newer], pos[newer], vel[newer], stamp[newer]
+    nb_pos, nb_vel, nb_stamp = kn.nb_pos.copy(), kn.nb_vel.copy(), kn.nb_stamp.copy()
+    nb_pos[rows], nb_vel[rows], nb_stamp[rows] = pos, vel, stamp
+    return replace(kn, nb_pos=nb_pos, nb_vel=nb_vel, nb_stamp=nb_stamp)
+
+
+def lookup_erss(kn: Knowledge, i: IntArray, j: IntArray) -> tuple[FloatArray, FloatArray]:
+    """``(erss, rss_stamp)`` of pairs ``(i, j)``; NaN where unknown."""
+    keys = i * kn.n + j
+    rows = np.searchsorted(kn.key, keys)
+    rows_c = np.minimum(rows, max(len(kn.key) - 1, 0))
+    found = (
+        (len(kn.key) > 0) & (kn.key[rows_c] == keys)
+        if len(kn.key)
+        else np.zeros(len(keys), dtype=bool)
+    )
+    erss = np.where(found, kn.erss[rows_c] if len(kn.key) else np.nan, np.nan)
+    stamp = np.where(found, kn.rss_stamp[rows_c] if len(kn.key) else np.nan, np.nan)
+    return erss, stamp
+
+
+def fused_distance(
+    section: SensingSection,
+    r2: float,
+    gnss_d: FloatArray,
+    erss: FloatArray,
+    rss_stamp: FloatArray,
+    band: IntArray,
+    t: float,
+) -> FloatArray:
+    """RSS range where the GNSS distance is below the fusion distance and RSS is fresh."""
+    limit = section.rss_fusion_m if section.rss_fusion_m is not None else r2
+    fresh = ~np.isnan(erss) & (t - np.nan_to_num(rss_stamp, nan=-np.inf) <= RSS_FRESH_S)
+    use_rss = fresh & (gnss_d < limit)
+    rng_m = rss_range_m(section.rss, np.where(use_rss, erss, 0.0), band)
+    return np.where(use_rss, rng_m, gnss_d)
+
+
+def update_leader(
+    kn: Knowledge,
+    section: SensingSection,
+    r2: float,
+    dst: IntArray,
+    src: IntArray,
+    own_est: FloatArray,
+    pos: FloatArray,
+    vel: FloatArray,
+    omega: FloatArray,
+    stamp: FloatArray,
+    band: IntArray,
+    t: float,
+) -> Knowledge:
+    """Store received leader states: the leader placed by GNSS direction and fused distance.
+
+    Call after :func:`update_rss` for the same deliveries, so the RSS of this very packet is
+    in the estimate.
+
+    Args:
+        dst: ``(k,)`` receivers of a status from their leader ``src``; own_est ``(k, 3)`` the
+            receivers' own position estimates; pos/vel/omega/stamp: the status contents (the
+            leader's own estimate of its position, its velocity, turn rate, send time).
+        band: ``(k,)`` the link's band. t: the reception (control) time.
+    """
+    if len(dst) == 0:
+        return kn
+    order = np.lexsort((stamp, dst))
+    last = order[np.r_[np.flatnonzero(np.diff(dst[order])), len(dst) - 1]]
+    keep = last[stamp[last] > kn.leader_stamp[dst[last]]]
+    dst, src, band = dst[keep], src[keep], band[keep]
+    own_est, pos, vel, omega, stamp = own_est[keep], pos[keep], vel[keep], omega[keep], stamp[keep]
+    # GNSS direction: the leader's reported position carried to the reception time
+    lead_now = pos + vel * (t - stamp)[:, None]
+    off = own_est - lead_now
+    gnss_d = np.sqrt(np.einsum("ij,ij->i", off, off))
+    erss, rss_t = lookup_erss(kn, dst, src)
+    d = fused_distance(section, r2, gnss_d, erss, rss_t, band, t)
+    unit = off / np.maximum(gnss_d, 1e-9)[:, None]
+    leader_pos, leader_vel = kn.leader_pos.copy(), kn.leader_vel.copy()
+    leader_omega, leader_stamp = kn.leader_omega.copy(), kn.leader_stamp.copy()
+    leader_pos[dst] = own_est - unit * d[:, None]
+    leader_vel[dst] = vel
+    leader_omega[dst] = omega
+    leader_stamp[dst] = t
+    return replace(
+        kn,
+        leader_pos=leader_pos,
+        leader_vel=leader_vel,
+        leader_omega=leader_omega,
+        leader_stamp=leader_stamp,
+    )
+
+
+def realistic_observation(
+    kn: Knowledge,
+    section: SensingSection,
+    r1: float,
+    r2: float,
+    t: float,
+    own_est: FloatArray,
+    own_vel: FloatArray,
+    has_leader: BoolArray,
+    neighbor_mask: BoolArray,
+    neighbor_timeout_s: float,
+) -> tuple[Observation, IntArray]:
+    """The controller's input from knowledge alone, and the neighbour j of each of its pairs.
+
+    Args:
+        own_est, own_vel: ``(n, 3)`` own position estimates and velocities.
+        has_leader: ``(n,)`` False for the root.
+        neighbor_mask: ``(len(kn.key),)`` which table rows are neighbours the controller may use
+            (siblings, or all, per the controller).
+        neighbor_timeout_s: a neighbour report older than this is not used.
+    """
+    age = t - kn.leader_stamp
+    known = has_leader & (age <= section.leader_timeout_s)
+    fresh = neighbor_mask & (t - np.nan_to_num(kn.nb_stamp, nan=-np.inf) <= neighbor_timeout_s)
+    rows = np.flatnonzero(fresh)
+    i = kn.key[rows] // kn.n
+    j = kn.key[rows] % kn.n
+    pred = kn.nb_pos[rows] + kn.nb_vel[rows] * (t - kn.nb_stamp[rows])[:, None]
+    off = own_est[i] - pred
+    gnss_d = np.sqrt(np.einsum("ij,ij->i", off, off))
+    erss, rss_t, band = kn.erss[rows], kn.rss_stamp[rows], kn.band[rows]
+    d = fused_distance(section, r2, gnss_d, erss, rss_t, band, t)
+    off = off / np.maximum(gnss_d, 1e-9)[:, None] * d[:, None]
+    rss_ok = ~np.isnan(erss) & (t - np.nan_to_num(rss_t, nan=-np.inf) <= RSS_FRESH_S)
+    threat = rss_ok & (np.nan_to_num(erss, nan=-np.inf) >= rss_max_dbm(section.rss, band, r1))
+    obs = Observation(
+        pos=own_est,
+        vel=own_vel,
+        has_leader=known,
+        leader_pos=kn.leader_pos,
+        leader_vel=kn.leader_vel,
+        leader_omega=kn.leader_omega,
+        leader_age=np.where(known, age, 0.0),
+        pair_i=i,
+        pair_offset=off,
+        pair_vel=kn.nb_vel[rows],
+        pair_threat=threat,
+    )
+    return obs, j

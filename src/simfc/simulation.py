@@ -24,11 +24,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from simfc import controllers, dynamics, environment, sensing
+from simfc import controllers, dynamics, environment, network
 from simfc import metrics as m
 from simfc import trajectory as traj
+from simfc.comms import Comms
 from simfc.controllers.base import FlockingParams
-from simfc.neighbors import NeighborList, directed, pair_offsets
+from simfc.neighbors import NeighborList, pair_offsets
 from simfc.recorder import Recorder
 from simfc.rng import stream
 from simfc.scenario import Scenario, root_duration_s
@@ -62,7 +63,8 @@ class World:
 
 def build_world(scenario: Scenario) -> World:
     """Check and assemble everything a run needs (raises :class:`InputError` on bad input)."""
-    controllers.get(scenario.flocking.controller)  # an unknown controller fails here, early
+    controllers.spec(scenario.flocking.controller)  # unknown names fail here, early
+    network.check(scenario.network.backend)
     h = build_hierarchy(scenario.swarm)
     tr = traj.build(scenario.trajectory)
     duration = root_duration_s(scenario)
@@ -105,15 +107,6 @@ def initial_state(world: World) -> SwarmState:
     )
 
 
-def sibling_mask(world: World, i: IntArray, j: IntArray) -> NDArray[np.bool_]:
-    """Which candidate pairs are potential threats: siblings (paper) or same layer."""
-    if world.scenario.flocking.threat_scope == "layer":
-        return world.hierarchy.layer[i] == world.hierarchy.layer[j]
-    return (world.hierarchy.parent[i] == world.hierarchy.parent[j]) & (
-        world.hierarchy.parent[i] >= 0
-    )
-
-
 @dataclass
 class RunResult:
     """A finished run: its metrics (``metrics.json``) and recorded trajectory columns."""
@@ -146,58 +139,67 @@ def simulate(
     h = world.hierarchy
     p = world.params
     T0 = world.T0
-    control = controllers.get(sc.flocking.controller)
+    spec = controllers.spec(sc.flocking.controller)
+    control = spec.control
     seed = sc.scenario.seed
     wind_rng = stream(seed, "wind")
     w_mean = environment.mean_wind(sc.wind)
     gust = environment.initial_gusts(sc.wind, h.n, wind_rng)
 
     state = initial_state(world)
-    cutoff, skin = 2.0 * p.r1, 2.0 * p.r1
+    cutoff = max(2.0 * p.r1, 1.5 * spec.neighbor_radius(p))
+    skin = max(2.0 * p.r1, 0.25 * cutoff)
     nl = NeighborList.build(state.pos, state.pos[h.root], cutoff, skin)
     rec = Recorder(h, p.r1, p.r2, T0, sc.metrics)
-
-    sib = sibling_mask(world, nl.i, nl.j)
+    comms = Comms(sc, h, spec, state)
     off, d = pair_offsets(state.pos, nl.i, nl.j)
     rec.observe(0, state, nl.i, nl.j, d)
     report_every = max(1, world.steps // 100)
-    for k in range(world.steps):
-        t = k * T0
-        # environment
-        new_gust = environment.step_gusts(sc.wind, gust, T0, wind_rng)
-        # sensing -> controller
-        pi, pj, poff = directed(nl.i, nl.j, off, sib & (d < nl.cutoff))
-        obs = sensing.ideal_observation(state, world.leader, world.has_leader, pi, pj, poff, p.r1)
-        v_cmd = control(obs, p)
-        v_cmd[h.root] = root_command(world, state, t)
-        # dynamics
-        pos, vel = dynamics.step(
-            sc.vehicle, p.v_max, state.pos, state.vel, v_cmd, world.z_ref, new_gust - gust, T0
-        )
-        gust = new_gust
-        wind = w_mean + gust
-        energy = state.energy + dynamics.energy_step(sc.vehicle, vel, wind, T0)
-        step_len = pos - state.pos
-        state = SwarmState(
-            t=(k + 1) * T0,
-            pos=pos,
-            vel=vel,
-            omega=dynamics.turn_rate(state.vel, vel, state.omega, T0),
-            energy=energy,
-            distance=state.distance + np.sqrt(np.einsum("ij,ij->i", step_len, step_len)),
-        )
-        # neighbour list, recorder
-        new_nl = nl.update(state.pos, state.pos[h.root])
-        if new_nl is not nl:
-            nl = new_nl
-            sib = sibling_mask(world, nl.i, nl.j)
-        off, d = pair_offsets(state.pos, nl.i, nl.j)
-        rec.observe(k + 1, state, nl.i, nl.j, d)
-        if progress is not None and (k + 1) % report_every == 0:
-            progress(state.t, world.steps * T0)
-    return RunResult(
-        scenario=sc, metrics=summarize(world, state, rec, nl), trajectory=rec.trajectory_columns()
-    )
+    prev_cmd = state.vel.copy()
+    try:
+        for k in range(world.steps):
+            t = k * T0
+            new_gust = environment.step_gusts(sc.wind, gust, T0, wind_rng)
+            # sensing -> controller -> protocol and network
+            obs, own_est = comms.observe(t, state, nl, off, d)
+            v_cmd = control(obs, p)
+            v_cmd[h.root] = root_command(world, state, t)
+            comms.send(t, state, own_est, nl)
+            # dynamics
+            pos, vel = dynamics.step(
+                sc.vehicle,
+                p.v_max,
+                state.pos,
+                state.vel,
+                v_cmd,
+                world.z_ref,
+                new_gust - gust,
+                T0,
+            )
+            gust = new_gust
+            omega = dynamics.turn_rate(prev_cmd, v_cmd, state.omega, T0)
+            prev_cmd = v_cmd
+            energy = state.energy + dynamics.energy_step(sc.vehicle, vel, w_mean + gust, T0)
+            step_len = pos - state.pos
+            state = SwarmState(
+                t=(k + 1) * T0,
+                pos=pos,
+                vel=vel,
+                omega=omega,
+                energy=energy,
+                distance=state.distance + np.sqrt(np.einsum("ij,ij->i", step_len, step_len)),
+            )
+            # neighbour list, recorder
+            nl = nl.update(state.pos, state.pos[h.root])
+            off, d = pair_offsets(state.pos, nl.i, nl.j)
+            rec.observe(k + 1, state, nl.i, nl.j, d)
+            if progress is not None and (k + 1) % report_every == 0:
+                progress(state.t, world.steps * T0)
+    finally:
+        comms.close()
+    metrics = summarize(world, state, rec, nl)
+    metrics.update(comms.summary(state.t))
+    return RunResult(scenario=sc, metrics=metrics, trajectory=rec.trajectory_columns())
 
 
 def _clean(x: float) -> float | None:

@@ -82,7 +82,9 @@ class SwarmState:
         t: time (s).
         pos: positions ``(n, 3)`` (m, east-north-up).
         vel: ground velocities ``(n, 3)`` (m/s).
-        omega: turn rates ``(n,)`` (rad/s, counter-clockwise), smoothed from the velocity.
+        omega: turn rates ``(n,)`` (rad/s, counter-clockwise): the smoothed turn rate of each
+            UAV's velocity setpoint, i.e. the turn it means to fly (what a leader reports for
+            eq. (9)); gusts bend the flown track but not the setpoint.
         energy: energy used so far ``(n,)`` (J), eq. (10).
         distance: distance flown so far ``(n,)`` (m).
     """
@@ -228,13 +230,18 @@ def _depth(parent: IntArray, i: int) -> int:
 
 
 def _offsets(k: int, radius: float, min_gap: float) -> FloatArray:
-    """``k`` horizontal offsets round a leader: a ring when it fits, else a sunflower disc."""
+    """``k`` horizontal offsets round a leader: a ring when it fits, else a sunflower disc.
+
+    Neighbours on the ring are a chord ``2 R sin(pi / k)`` apart (not the arc), and the disc
+    starts ``min_gap`` out, so no two offsets, and no offset and the leader at the centre, are
+    closer than ``min_gap``.
+    """
     if k == 0:
         return np.zeros((0, 2))
-    if k == 1 or 2.0 * math.pi * radius / k >= min_gap:
+    if k == 1 or 2.0 * radius * math.sin(math.pi / k) >= min_gap:
         ang = 2.0 * math.pi * np.arange(k) / k + math.pi / 2.0
         return radius * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
-    inner = 0.5 * min_gap
+    inner = min_gap
     outer = math.sqrt(inner**2 + k * min_gap**2 / math.pi * 1.2)
     i = np.arange(k)
     r = np.sqrt(inner**2 + (outer**2 - inner**2) * (i + 0.5) / k)

@@ -43,6 +43,9 @@ class ControllerSpec:
 
 _REGISTRY: dict[str, str | ControllerSpec] = {
     "simfc": "simfc.controllers.simfc:SPEC",
+    "apf-lf": "simfc.controllers.apf_lf:SPEC",
+    "boids": "simfc.controllers.boids:SPEC",
+    "olfati-saber": "simfc.controllers.olfati_saber:SPEC",
 }
 
 

@@ -1,0 +1,153 @@
+"""Communication control: Algorithm 2 of the paper (Sec. IV-B), vectorised over UAVs.
+
+Periods: T0 (control), T1 (followers' location messages to their threat set), T21 < T22 (a
+leader's status broadcast). The protocol runs once per control period, so every timer fires on
+the first control period at or after it is due.
+
+- A **leader** (any UAV with followers) broadcasts its status (position, velocity, omega, time
+  stamp) at start-up, then every T22 while its flying state is steady. At each broadcast it
+  compares its state with the one it last broadcast: if omega moved by more than
+  ``omega_threshold_radps`` or the speed by more than ``speed_threshold_mps``, the next period is
+  T21, else T22 (Algorithm 2 lines 5-11). While on T22, a state change is broadcast at once and
+  the timer restarts on T21 (the text of Sec. IV-B). The root's status also reaches the backbone
+  leaders (over the 2.4 GHz backbone), so backbone leaders follow the root the same way.
+- A **follower** sends its location every T1 to each node of its threat set (eq. (12))
+  (Algorithm 2 lines 13-20), and a presence beacon to its cluster every ``beacon_s``.
+- The ``broadcast`` pattern (the paper's reference [24]): every UAV broadcasts its full state to
+  its neighbours and followers every T1, with no threat-set gating and no adaptive period.
+
+Timers start at a random phase within their first period (from the ``protocol`` stream), as
+unsynchronised devices do. The same functions serve a field agent with ``n = 1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from simfc.scenario import ProtocolSection, TimingSection
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class ProtocolState:
+    """Timers of every UAV.
+
+    Attributes:
+        status_due: ``(n,)`` time of the next status broadcast (inf for UAVs without followers).
+        status_period: ``(n,)`` the leader's current period, T21 or T22 (s).
+        ref_speed, ref_omega: ``(n,)`` the state at the last broadcast (m/s, rad/s).
+        location_due: ``(n,)`` next location message to the threat set / state broadcast.
+        beacon_due: ``(n,)`` next presence beacon (inf when beacons are off).
+        status_sent, changes: ``(n,)`` counts of status broadcasts and of state changes seen.
+    """
+
+    status_due: FloatArray
+    status_period: FloatArray
+    ref_speed: FloatArray
+    ref_omega: FloatArray
+    location_due: FloatArray
+    beacon_due: FloatArray
+    status_sent: NDArray[np.int64]
+    changes: NDArray[np.int64]
+
+
+def init(
+    timing: TimingSection,
+    protocol: ProtocolSection,
+    is_leader: BoolArray,
+    speed: FloatArray,
+    omega: FloatArray,
+    rng: np.random.Generator,
+    t0: float = 0.0,
+) -> ProtocolState:
+    """Timers at start-up: leaders broadcast at once (line 5), others start at a random phase."""
+    n = len(is_leader)
+    status_due = np.where(is_leader, t0, np.inf)
+    location_due = t0 + rng.random(n) * timing.T1_s
+    beacon_due = (
+        t0 + rng.random(n) * protocol.beacon_s if protocol.beacon_s > 0 else np.full(n, np.inf)
+    )
+    return ProtocolState(
+        status_due=status_due,
+        status_period=np.full(n, timing.T22_s),
+        ref_speed=speed.astype(np.float64).copy(),
+        ref_omega=omega.astype(np.float64).copy(),
+        location_due=location_due,
+        beacon_due=beacon_due,
+        status_sent=np.zeros(n, dtype=np.int64),
+        changes=np.zeros(n, dtype=np.int64),
+    )
+
+
+def state_changed(
+    protocol: ProtocolSection, speed: FloatArray, omega: FloatArray, st: ProtocolState
+) -> BoolArray:
+    """Has the flying state moved beyond the thresholds since the last broadcast?"""
+    return (np.abs(omega - st.ref_omega) > protocol.omega_threshold_radps) | (
+        np.abs(speed - st.ref_speed) > protocol.speed_threshold_mps
+    )
+
+
+def leader_step(
+    timing: TimingSection,
+    protocol: ProtocolSection,
+    st: ProtocolState,
+    t: float,
+    speed: FloatArray,
+    omega: FloatArray,
+) -> tuple[ProtocolState, BoolArray]:
+    """Algorithm 2 for the leaders at control time ``t``: who broadcasts status now.
+
+    Args:
+        speed, omega: ``(n,)`` each UAV's current horizontal speed and turn rate.
+
+    Returns:
+        The new timers and a ``(n,)`` mask of the UAVs that broadcast now.
+    """
+    changed = state_changed(protocol, speed, omega, st)
+    leader = np.isfinite(st.status_due)
+    due = leader & (t + EPS >= st.status_due)
+    on_long = st.status_period >= timing.T22_s - EPS
+    immediate = leader & ~due & on_long & changed  # a change while on T22: send at once
+    send = due | immediate
+    period = np.where(send, np.where(changed, timing.T21_s, timing.T22_s), st.status_period)
+    new = replace(
+        st,
+        status_due=np.where(send, t + period, st.status_due),
+        status_period=period,
+        ref_speed=np.where(send, speed, st.ref_speed),
+        ref_omega=np.where(send, omega, st.ref_omega),
+        status_sent=st.status_sent + send,
+        changes=st.changes + (send & changed),
+    )
+    return new, send
+
+
+def periodic_step(due: FloatArray, period: float, t: float) -> tuple[FloatArray, BoolArray]:
+    """A plain periodic timer: who fires at ``t``, and the next due times (phase kept)."""
+    fire = t + EPS >= due
+    if period <= 0 or not np.isfinite(period):
+        return due, fire
+    # skip whole periods missed (a period shorter than T0 fires once per control period)
+    missed = np.floor((t + EPS - due) / period) + 1.0
+    return np.where(fire, due + np.maximum(missed, 1.0) * period, due), fire
+
+
+def follower_step(
+    timing: TimingSection, protocol: ProtocolSection, st: ProtocolState, t: float
+) -> tuple[ProtocolState, BoolArray, BoolArray]:
+    """Location (every T1) and beacon (every ``beacon_s``) timers at ``t``.
+
+    Returns:
+        New timers, ``(n,)`` mask of location senders, ``(n,)`` mask of beacon senders.
+    """
+    loc_due, loc = periodic_step(st.location_due, timing.T1_s, t)
+    bea_due, bea = periodic_step(st.beacon_due, protocol.beacon_s, t)
+    return replace(st, location_due=loc_due, beacon_due=bea_due), loc, bea

@@ -1,0 +1,59 @@
+"""Wind: the mean wind's direction and the Ornstein-Uhlenbeck gusts' statistics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from simfc import environment
+from simfc.rng import stream
+from simfc.scenario import WindSection
+
+
+@pytest.mark.parametrize(("deg", "want"), [(0.0, (3.0, 0.0)), (90.0, (0.0, 3.0)), (225.0, (-2.1213203435596424, -2.1213203435596424))])
+def test_mean_wind_blows_toward_its_direction(deg: float, want: tuple[float, float]) -> None:
+    w = environment.mean_wind(WindSection(mean_mps=3.0, direction_deg=deg))
+    np.testing.assert_allclose(w, want, atol=1e-12)
+
+
+def test_gusts_are_stationary_with_the_right_sigma_and_correlation() -> None:
+    sec = WindSection(gust_sigma_mps=0.5, gust_tau_s=2.0)
+    rng = np.random.default_rng(11)
+    n, dt = 40_000, 0.1
+    g0 = environment.initial_gusts(sec, n, rng)
+    g = g0
+    for _ in range(20):  # 2 s, one correlation time
+        g = environment.step_gusts(sec, g, dt, rng)
+    # stationary: the standard deviation per axis stays sigma (4 % is ~6 standard errors)
+    assert abs(float(g0.std()) - 0.5) < 0.02
+    assert abs(float(g.std()) - 0.5) < 0.02
+    # correlation over t is exp(-t / tau)
+    corr = float(np.mean(g0 * g) / (0.5 * 0.5))
+    assert abs(corr - math.exp(-2.0 / 2.0)) < 0.02
+    assert abs(float(g.mean())) < 0.01
+
+
+def test_no_gust_sigma_means_no_gusts() -> None:
+    sec = WindSection(gust_sigma_mps=0.0)
+    rng = np.random.default_rng(0)
+    g = environment.initial_gusts(sec, 5, rng)
+    assert np.all(g == 0.0)
+    assert environment.step_gusts(sec, g, 0.1, rng) is g
+
+
+def test_gusts_are_reproducible_from_the_seed() -> None:
+    sec = WindSection()
+    a = environment.step_gusts(sec, environment.initial_gusts(sec, 4, stream(3, "wind")), 0.1, stream(3, "wind"))
+    b = environment.step_gusts(sec, environment.initial_gusts(sec, 4, stream(3, "wind")), 0.1, stream(3, "wind"))
+    c = environment.initial_gusts(sec, 4, stream(4, "wind"))
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(environment.initial_gusts(sec, 4, stream(3, "wind")), c)
+
+
+def test_random_streams_are_independent_per_subsystem() -> None:
+    a = stream(1, "wind").random(8)
+    b = stream(1, "init").random(8)
+    assert not np.array_equal(a, b)
+    np.testing.assert_array_equal(a, stream(1, "wind").random(8))
