@@ -10,10 +10,15 @@ Each control period, at time t:
 
 So a controller never acts on a message before it could have arrived. With ``sensing.mode =
 "ideal"`` the Observation is the true state (the network still runs, for ACM and NLP).
+
+A :class:`Comms` serves a batch of independent runs (one run is a batch of one): UAV arrays are
+global, while every random stream, network backend and counter is per run, so a run's numbers do
+not depend on the company it keeps.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -23,8 +28,8 @@ from simfc import messages, network, protocol, sensing
 from simfc.controllers import ControllerSpec
 from simfc.controllers.base import FlockingParams, Observation
 from simfc.messages import MessageStore
-from simfc.neighbors import NeighborList, directed
-from simfc.network.base import CONTROL_KINDS, Deliveries, MsgKind, Transmissions
+from simfc.neighbors import directed
+from simfc.network.base import CONTROL_KINDS, Deliveries, MsgKind, NetworkBackend, Transmissions
 from simfc.network.topology import RadioTopology
 from simfc.pingall import PingAll
 from simfc.rng import stream
@@ -38,47 +43,134 @@ BoolArray = NDArray[np.bool_]
 STATE_KINDS = (int(MsgKind.STATUS), int(MsgKind.LOCATION), int(MsgKind.BEACON))
 
 
+@dataclass(frozen=True)
+class Periods:
+    """Per-UAV protocol periods (s), for a batch whose runs differ in timing."""
+
+    T1_s: FloatArray
+    T21_s: FloatArray
+    T22_s: FloatArray
+
+
+def combined_hierarchy(hs: list[Hierarchy]) -> tuple[Hierarchy, IntArray]:
+    """One hierarchy of disjoint trees (global indices) and the UAV offset of each run."""
+    off = np.concatenate([[0], np.cumsum([h.n for h in hs])]).astype(np.int64)
+    parent = np.concatenate(
+        [np.where(h.parent >= 0, h.parent + o, -1) for h, o in zip(hs, off, strict=False)]
+    )
+    layer = np.concatenate([h.layer for h in hs])
+    ids = tuple(i for h in hs for i in h.ids)
+    return Hierarchy(ids=ids, parent=parent, layer=layer, root=int(hs[0].root)), off
+
+
+def split_tx(tx: Transmissions, rep_of_uav: IntArray, off: IntArray, R: int) -> list[Transmissions]:
+    """The period's transmissions cut per run, with run-local UAV indices."""
+    row_rep = rep_of_uav[tx.src]
+    rx_rep = row_rep[tx.rx_msg]
+    out = []
+    for r in range(R):
+        rows = np.flatnonzero(row_rep == r)
+        new_index = np.full(tx.m, -1, dtype=np.int64)
+        new_index[rows] = np.arange(len(rows))
+        rx = rx_rep == r
+        out.append(
+            Transmissions(
+                msg_id=tx.msg_id[rows],
+                src=tx.src[rows] - off[r],
+                kind=tx.kind[rows],
+                size_bytes=tx.size_bytes[rows],
+                t_sent=tx.t_sent[rows],
+                broadcast=tx.broadcast[rows],
+                rx_msg=new_index[tx.rx_msg[rx]],
+                rx_dst=tx.rx_dst[rx] - off[r],
+            )
+        )
+    return out
+
+
 class Comms:
-    """Knowledge, protocol timers, the network backend and PingAll of one run."""
+    """Knowledge, protocol timers, network backends and PingAll of a batch of runs."""
 
     def __init__(
-        self, scenario: Scenario, hierarchy: Hierarchy, spec: ControllerSpec, state: SwarmState
+        self,
+        scenarios: list[Scenario],
+        hierarchies: list[Hierarchy],
+        spec: ControllerSpec,
+        state: SwarmState,
     ) -> None:
-        sc = scenario
-        seed = sc.scenario.seed
-        self.sc, self.h, self.spec = sc, hierarchy, spec
-        n = hierarchy.n
+        sc = scenarios[0]  # sections shared by the batch come from the first run
+        self.sc, self.scs, self.spec = sc, scenarios, spec
+        self.h, self.off = combined_hierarchy(hierarchies)
+        self.R = len(scenarios)
+        sizes = [h.n for h in hierarchies]
+        self.rep = np.repeat(np.arange(self.R), sizes)
+        n = self.h.n
         self.n = n
-        self.leader = hierarchy.leader_of()
-        self.has_leader = hierarchy.parent >= 0
+        self.leader = self.h.leader_of()
+        self.has_leader = self.h.parent >= 0
         self.is_leader = np.zeros(n, dtype=bool)
-        self.is_leader[hierarchy.parent[self.has_leader]] = True
+        self.is_leader[self.h.parent[self.has_leader]] = True
         self.ideal = sc.sensing.mode == "ideal"
-        self.topo = RadioTopology.build(hierarchy, sc.network.channel)
-        self.backend = network.get(sc.network.backend)(sc, hierarchy, stream(seed, "channel"))
-        self.rng_gnss = stream(seed, "gnss")
-        self.gnss = sensing.Gnss.start(sc.sensing.gnss, state.pos, self.rng_gnss)
-        self.kn = sensing.Knowledge.empty(n)
+        topos = [
+            RadioTopology.build(h, s.network.channel)
+            for h, s in zip(hierarchies, scenarios, strict=True)
+        ]
+        self.topo = RadioTopology.concat(topos, self.h, self.off)
+        self.backends: list[NetworkBackend] = [
+            network.get(s.network.backend)(s, h, stream(s.scenario.seed, "channel"))
+            for s, h in zip(scenarios, hierarchies, strict=True)
+        ]
+        self.rng_gnss = [stream(s.scenario.seed, "gnss") for s in scenarios]
+        self.gnss = [
+            sensing.Gnss.start(sc.sensing.gnss, state.pos[a:b], g)
+            for a, b, g in zip(self.off[:-1], self.off[1:], self.rng_gnss, strict=True)
+        ]
         # the formation is set up on the ground: every UAV starts knowing its leader's state
-        self.kn = sensing.initial_leader_knowledge(self.kn, state, self.leader)
+        self.kn = sensing.initial_leader_knowledge(sensing.Knowledge.empty(n), state, self.leader)
         self.store = MessageStore()
-        speed = np.hypot(state.vel[:, 0], state.vel[:, 1])
-        self.proto = protocol.init(
-            sc.timing, sc.protocol, self.is_leader, speed, state.omega, stream(seed, "protocol")
+        self.periods = Periods(
+            T1_s=np.repeat([s.timing.T1_s for s in scenarios], sizes),
+            T21_s=np.repeat([s.timing.T21_s for s in scenarios], sizes),
+            T22_s=np.repeat([s.timing.T22_s for s in scenarios], sizes),
         )
+        speed = np.hypot(state.vel[:, 0], state.vel[:, 1])
+        parts = [
+            protocol.init(
+                s.timing,
+                s.protocol,
+                self.is_leader[a:b],
+                speed[a:b],
+                state.omega[a:b],
+                stream(s.scenario.seed, "protocol"),
+            )
+            for s, a, b in zip(scenarios, self.off[:-1], self.off[1:], strict=True)
+        ]
+        self.proto = protocol.concat(parts)
         self.ping = (
-            PingAll.start(sc.pingall, n, stream(seed, "ping"))
-            if sc.pingall.enabled and n > 1
+            PingAll.start_many(
+                sc.pingall, sizes, [stream(s.scenario.seed, "ping") for s in scenarios]
+            )
+            if sc.pingall.enabled and max(sizes) > 1
             else None
         )
         self.pending = Deliveries()
+        self.radius = spec.neighbor_radius(FlockingParams.from_section(sc.flocking))
         self.threat_i = np.zeros(0, dtype=np.int64)
         self.threat_j = np.zeros(0, dtype=np.int64)
-        self.neighbor_timeout_s = 3.0 * max(sc.timing.T1_s, sc.protocol.beacon_s or 0.0)
-        self.logical = {int(k): 0 for k in MsgKind}
-        self.offered = {int(k): 0 for k in MsgKind}
-        self.delivered = {int(k): 0 for k in MsgKind}
-        self.delays: dict[int, list[FloatArray]] = {int(k): [] for k in MsgKind}
+        self.nb_timeout = 3.0 * np.maximum(self.periods.T1_s, sc.protocol.beacon_s)
+        R = self.R
+        self.age_sum = np.zeros(R)
+        self.age_max = np.zeros(R)
+        self.age_samples = 0
+        self.holding = np.zeros(R, dtype=np.int64)
+        self.logical = {int(k): np.zeros(R, dtype=np.int64) for k in MsgKind}
+        self.offered = {int(k): np.zeros(R, dtype=np.int64) for k in MsgKind}
+        self.delivered = {int(k): np.zeros(R, dtype=np.int64) for k in MsgKind}
+        self.delays: dict[int, list[tuple[IntArray, FloatArray]]] = {int(k): [] for k in MsgKind}
+
+    def _count(self, table: dict[int, IntArray], kind: int, uav: IntArray) -> None:
+        if len(uav):
+            table[kind] += np.bincount(self.rep[uav], minlength=self.R)
 
     # ------------------------------------------------------------------ sensing
 
@@ -96,7 +188,8 @@ class Comms:
         self.pending = Deliveries()
         if dl.d == 0:
             return
-        keep = dl.msg_id >= (self.store._first[0] if self.store._first else self.store.next_id)
+        first = self.store._first[0] if self.store._first else self.store.next_id
+        keep = dl.msg_id >= first
         if not np.all(keep):
             dl = Deliveries(
                 dl.msg_id[keep], dl.dst[keep], dl.t_arrive[keep], dl.hop_src[keep], dl.rss_dbm[keep]
@@ -106,8 +199,8 @@ class Comms:
         sent_t = self.store.lookup(dl.msg_id, "stamp").astype(np.float64)
         for k in np.unique(kind).tolist():
             sel = kind == k
-            self.delivered[k] += int(sel.sum())
-            self.delays[k].append(dl.t_arrive[sel] - sent_t[sel])
+            self._count(self.delivered, k, dl.dst[sel])
+            self.delays[k].append((self.rep[dl.dst[sel]], dl.t_arrive[sel] - sent_t[sel]))
         band = self.topo.link_band(dl.hop_src, dl.dst)
         self.kn = sensing.update_rss(
             self.kn,
@@ -126,9 +219,8 @@ class Comms:
             om = self.store.lookup(dl.msg_id[is_state], "omega")
             st = sent_t[is_state]
             b = self.topo.link_band(s_, d_)
-            from_leader = (self.leader[d_] == s_) & self.has_leader[d_]
-            if np.any(from_leader):
-                f = from_leader
+            f = (self.leader[d_] == s_) & self.has_leader[d_]
+            if np.any(f):
                 self.kn = sensing.update_leader(
                     self.kn,
                     self.sc.sensing,
@@ -143,7 +235,7 @@ class Comms:
                     b[f],
                     t,
                 )
-            nb = ~from_leader
+            nb = ~f
             if np.any(nb):
                 self.kn = sensing.update_neighbors(
                     self.kn, d_[nb], s_[nb], pos[nb], vel[nb], st[nb], b[nb]
@@ -157,25 +249,44 @@ class Comms:
                 ref = self.store.lookup(dl.msg_id[rep], "ref").astype(np.int64)
                 self.ping.replies_arrived(ref, dl.t_arrive[rep])
 
+    def _own_estimate(self, t: float, state: SwarmState) -> FloatArray:
+        if self.ideal:
+            return state.pos
+        parts = []
+        for r in range(self.R):
+            a, b = self.off[r], self.off[r + 1]
+            self.gnss[r] = self.gnss[r].step(
+                self.sc.sensing.gnss, t, state.pos[a:b], self.rng_gnss[r]
+            )
+            parts.append(self.gnss[r].estimate(t, state.vel[a:b], state.pos[a:b, 2]))
+        return parts[0] if self.R == 1 else np.concatenate(parts)
+
     def observe(
-        self, t: float, state: SwarmState, nl: NeighborList, off: FloatArray, d: FloatArray
+        self,
+        t: float,
+        state: SwarmState,
+        pi: IntArray,
+        pj: IntArray,
+        off: FloatArray,
+        d: FloatArray,
     ) -> tuple[Observation, FloatArray]:
-        """The controller's input at ``t``, and each UAV's own position estimate."""
-        self.gnss = self.gnss.step(self.sc.sensing.gnss, t, state.pos, self.rng_gnss)
-        own_est = state.pos if self.ideal else self.gnss.estimate(t, state.vel, state.pos[:, 2])
+        """The controller's input at ``t``, and each UAV's own position estimate.
+
+        ``pi, pj, off, d``: the true neighbour pairs (i < j) closer than the neighbour list's
+        cutoff, used by ideal sensing only.
+        """
+        own_est = self._own_estimate(t, state)
         self._absorb(t, own_est)
         r1, r2 = self.sc.flocking.r1_m, self.sc.flocking.r2_m
         if self.ideal:
-            radius = self.spec.neighbor_radius(FlockingParams.from_section(self.sc.flocking))
-            keep = self._neighbor_ok(nl.i, nl.j) & (d < radius)
-            pi, pj, poff = directed(nl.i, nl.j, off, keep)
-            obs = sensing.ideal_observation(state, self.leader, self.has_leader, pi, pj, poff, r1)
-            pj_all = pj
+            keep = self._neighbor_ok(pi, pj) & (d < self.radius)
+            i, j, poff = directed(pi, pj, off, keep)
+            obs = sensing.ideal_observation(state, self.leader, self.has_leader, i, j, poff, r1)
         else:
             if len(self.kn.key) and t % 1.0 < self.sc.timing.T0_s:
-                self.kn = self.kn.forget(t, 2.0 * self.neighbor_timeout_s)
+                self.kn = self.kn.forget(t, 2.0 * self.nb_timeout[self.kn.key // self.n])
             ki, kj = self.kn.key // self.n, self.kn.key % self.n
-            obs, pj_all = sensing.realistic_observation(
+            obs, j = sensing.realistic_observation(
                 self.kn,
                 self.sc.sensing,
                 r1,
@@ -185,45 +296,60 @@ class Comms:
                 state.vel,
                 self.has_leader,
                 self._neighbor_ok(ki, kj),
-                self.neighbor_timeout_s,
+                self.nb_timeout[ki],
+                self.radius,
             )
+            f = self.has_leader
+            self.age_sum += np.bincount(
+                self.rep[f], weights=obs.leader_age[f], minlength=self.R
+            ) / np.maximum(np.bincount(self.rep[f], minlength=self.R), 1)
+            np.maximum.at(self.age_max, self.rep[f], obs.leader_age[f])
+            self.age_samples += 1
+            lost = f & ~obs.has_leader
+            self.holding += np.bincount(self.rep[lost], minlength=self.R)
         # the threat set of each UAV, for its location messages
         self.threat_i = obs.pair_i[obs.pair_threat]
-        self.threat_j = pj_all[obs.pair_threat]
+        self.threat_j = j[obs.pair_threat]
         return obs, own_est
 
     # ------------------------------------------------------------------ sending
 
-    def _payload(self, state: SwarmState, own_est: FloatArray) -> dict[str, NDArray[np.generic]]:
+    def _payload(
+        self, t: float, state: SwarmState, own_est: FloatArray
+    ) -> dict[str, NDArray[np.generic]]:
         return {
             "pos": own_est,
             "vel": state.vel,
             "omega": state.omega,
-            "stamp": np.full(self.n, 0.0),
+            "stamp": np.full(self.n, t),
             "ref": np.full(self.n, -1, dtype=np.int64),
         }
 
-    def send(self, t: float, state: SwarmState, own_est: FloatArray, nl: NeighborList) -> None:
-        """Algorithm 2 at ``t``: build the period's messages and hand them to the network."""
+    def send(
+        self, t: float, state: SwarmState, own_est: FloatArray, pi: IntArray, pj: IntArray
+    ) -> None:
+        """Algorithm 2 at ``t``: build the period's messages and hand them to the network.
+
+        ``pi, pj``: the true neighbour pairs closer than the neighbour list's cutoff: the UAVs
+        whose frames a beacon or state broadcast is evaluated at.
+        """
         sc, topo = self.sc, self.topo
-        pay = self._payload(state, own_est)
-        pay["stamp"] = np.full(self.n, t)
+        pay = self._payload(t, state, own_est)
         parts: list[Transmissions] = []
         speed = np.hypot(state.vel[:, 0], state.vel[:, 1])
-        # neighbours sharing a channel, within the neighbour list's radius (both directions)
-        same = topo.uplink_channel[nl.i] == topo.uplink_channel[nl.j]
+        same = topo.uplink_channel[pi] == topo.uplink_channel[pj]
         if self.spec.neighbors == "siblings":
-            same &= self.h.parent[nl.i] == self.h.parent[nl.j]
-        ci = np.concatenate([nl.i[same], nl.j[same]])
-        cj = np.concatenate([nl.j[same], nl.i[same]])
+            same &= self.h.parent[pi] == self.h.parent[pj]
+        ci = np.concatenate([pi[same], pj[same]])
+        cj = np.concatenate([pj[same], pi[same]])
+        bytes_ = sc.protocol
         if self.spec.messaging == "simfc":
             self.proto, status = protocol.leader_step(
-                sc.timing, sc.protocol, self.proto, t, speed, state.omega
+                self.periods, sc.protocol, self.proto, t, speed, state.omega
             )
-            self.proto, loc, bea = protocol.follower_step(sc.timing, sc.protocol, self.proto, t)
+            self.proto, loc, bea = protocol.follower_step(self.periods, sc.protocol, self.proto, t)
             loc &= self.has_leader
             bea &= self.has_leader
-            # status: each sender to its followers
             c = np.flatnonzero(self.has_leader & status[self.leader])
             if len(c):
                 parts.append(
@@ -232,14 +358,13 @@ class Comms:
                         self.store,
                         t,
                         MsgKind.STATUS,
-                        sc.protocol.status_bytes,
+                        bytes_.status_bytes,
                         self.h.parent[c],
                         c,
                         pay,
                     )
                 )
-                self.logical[int(MsgKind.STATUS)] += int(status.sum())
-            # location: each sender to each node of its threat set
+                self._count(self.logical, int(MsgKind.STATUS), np.flatnonzero(status))
             sel = loc[self.threat_i]
             if np.any(sel):
                 si, sj = self.threat_i[sel], self.threat_j[sel]
@@ -248,152 +373,152 @@ class Comms:
                         self.store,
                         np.full(len(si), t),
                         MsgKind.LOCATION,
-                        sc.protocol.location_bytes,
+                        bytes_.location_bytes,
                         si,
                         sj,
                         {k: v[si] for k, v in pay.items()},
                     )
                 )
-                self.logical[int(MsgKind.LOCATION)] += len(si)
-            # beacons: one broadcast per sender to its channel's neighbours
+                self._count(self.logical, int(MsgKind.LOCATION), si)
             senders = np.flatnonzero(bea)
             if len(senders):
                 sel = bea[ci]
-                tx = messages.broadcasts(
-                    topo,
-                    self.store,
-                    t,
-                    MsgKind.BEACON,
-                    sc.protocol.location_bytes,
-                    ci[sel],
-                    cj[sel],
-                    pay,
-                )
                 lonely = np.setdiff1d(senders, ci[sel])  # nobody near: the frame still goes out
-                if len(lonely):
-                    tx = Transmissions.concat(
-                        [
-                            tx,
-                            messages.broadcasts(
-                                topo,
-                                self.store,
-                                t,
-                                MsgKind.BEACON,
-                                sc.protocol.location_bytes,
-                                lonely,
-                                lonely,
-                                pay,
-                            ),
-                        ]
+                s_all = np.concatenate([ci[sel], lonely])
+                r_all = np.concatenate([cj[sel], lonely])
+                parts.append(
+                    _drop_self(
+                        messages.broadcasts(
+                            topo,
+                            self.store,
+                            t,
+                            MsgKind.BEACON,
+                            bytes_.location_bytes,
+                            s_all,
+                            r_all,
+                            pay,
+                        )
                     )
-                    tx = _drop_self(tx)
-                parts.append(tx)
-                self.logical[int(MsgKind.BEACON)] += len(senders)
+                )
+                self._count(self.logical, int(MsgKind.BEACON), senders)
         else:  # "broadcast": every UAV, every T1, its full state to followers and neighbours
-            self.proto, fire, _ = protocol.follower_step(sc.timing, sc.protocol, self.proto, t)
+            self.proto, fire, _ = protocol.follower_step(self.periods, sc.protocol, self.proto, t)
             senders = np.flatnonzero(fire)
             if len(senders):
                 kids = np.flatnonzero(self.has_leader & fire[self.leader])
                 sel = fire[ci]
                 s_all = np.concatenate([self.h.parent[kids], ci[sel], senders])
                 r_all = np.concatenate([kids, cj[sel], senders])
-                tx = _drop_self(
-                    messages.broadcasts(
-                        topo,
-                        self.store,
-                        t,
-                        MsgKind.STATUS,
-                        sc.protocol.status_bytes,
-                        s_all,
-                        r_all,
-                        pay,
+                parts.append(
+                    _drop_self(
+                        messages.broadcasts(
+                            topo,
+                            self.store,
+                            t,
+                            MsgKind.STATUS,
+                            bytes_.status_bytes,
+                            s_all,
+                            r_all,
+                            pay,
+                        )
                     )
                 )
-                parts.append(tx)
-                self.logical[int(MsgKind.STATUS)] += len(senders)
+                self._count(self.logical, int(MsgKind.STATUS), senders)
         if self.ping is not None:
-            parts.extend(self._pings(t, own_est, state))
+            parts.extend(self._pings(t, pay))
         tx = Transmissions.concat(parts)
-        kinds, counts = np.unique(tx.kind[tx.rx_msg], return_counts=True)
-        for k, c in zip(kinds.tolist(), counts.tolist(), strict=True):
-            self.offered[k] += c
-        self.pending = self.backend.step(t, sc.timing.T0_s, state.pos, tx)
+        for k in np.unique(tx.kind).tolist():
+            rows = tx.kind[tx.rx_msg] == k
+            self._count(self.offered, k, tx.rx_dst[rows])
+        self.pending = self._network(t, state.pos, tx)
 
-    def _pings(self, t: float, own_est: FloatArray, state: SwarmState) -> list[Transmissions]:
+    def _network(self, t: float, pos: FloatArray, tx: Transmissions) -> Deliveries:
+        T0 = self.sc.timing.T0_s
+        if self.R == 1:
+            return self.backends[0].step(t, T0, pos, tx)
+        out = []
+        for r, part in enumerate(split_tx(tx, self.rep, self.off, self.R)):
+            a, b = self.off[r], self.off[r + 1]
+            dl = self.backends[r].step(t, T0, pos[a:b], part)
+            out.append(Deliveries(dl.msg_id, dl.dst + a, dl.t_arrive, dl.hop_src + a, dl.rss_dbm))
+        return Deliveries(
+            *(
+                np.concatenate(c)
+                for c in zip(
+                    *((d.msg_id, d.dst, d.t_arrive, d.hop_src, d.rss_dbm) for d in out), strict=True
+                )
+            )
+        )
+
+    def _pings(self, t: float, pay: dict[str, NDArray[np.generic]]) -> list[Transmissions]:
         assert self.ping is not None
         out = []
-        pay = self._payload(state, own_est)
+        size = self.sc.protocol.ping_bytes
         req_id, at, to, t_arr = self.ping.replies_due()
         if len(req_id):
-            m = len(req_id)
             cols = {k: v[at] for k, v in pay.items()}
             cols["stamp"] = np.maximum(t_arr, t)
             cols["ref"] = req_id
             out.append(
                 messages.unicasts(
-                    self.store,
-                    np.maximum(t_arr, t),
-                    MsgKind.PING_REPLY,
-                    self.sc.protocol.ping_bytes,
-                    at,
-                    to,
-                    cols,
+                    self.store, np.maximum(t_arr, t), MsgKind.PING_REPLY, size, at, to, cols
                 )
             )
-            self.logical[int(MsgKind.PING_REPLY)] += m
+            self._count(self.logical, int(MsgKind.PING_REPLY), at)
         a, b = self.ping.requests(t)
         if len(a):
             cols = {k: v[a] for k, v in pay.items()}
-            cols["stamp"] = np.full(len(a), t)
             tx = messages.unicasts(
-                self.store,
-                np.full(len(a), t),
-                MsgKind.PING_REQUEST,
-                self.sc.protocol.ping_bytes,
-                a,
-                b,
-                cols,
+                self.store, np.full(len(a), t), MsgKind.PING_REQUEST, size, a, b, cols
             )
-            self.ping.sent_requests(tx.msg_id, t)
-            self.logical[int(MsgKind.PING_REQUEST)] += len(a)
+            self.ping.sent_requests(tx.msg_id, a, t)
+            self._count(self.logical, int(MsgKind.PING_REQUEST), a)
             out.append(tx)
         return out
 
     # ------------------------------------------------------------------ results
 
-    def summary(self, duration_s: float) -> dict[str, Any]:
-        """Network metrics for ``metrics.json``: NLP, ACM, delivery ratios, delays, routing."""
-        control = sum(self.logical[int(k)] for k in CONTROL_KINDS)
+    def summary(self, r: int, duration_s: float) -> dict[str, Any]:
+        """Run ``r``'s network metrics: NLP, ACM, delivery ratios, delays, routing."""
+        control = int(sum(self.logical[int(k)][r] for k in CONTROL_KINDS))
         by_kind = {}
         for k in MsgKind:
-            if self.offered[int(k)] == 0 and self.logical[int(k)] == 0:
+            offered, done = int(self.offered[int(k)][r]), int(self.delivered[int(k)][r])
+            if offered == 0 and self.logical[int(k)][r] == 0:
                 continue
-            dl = np.concatenate(self.delays[int(k)]) if self.delays[int(k)] else np.zeros(0)
+            dl = [dly[rep == r] for rep, dly in self.delays[int(k)]]
+            delays = np.concatenate(dl) if dl else np.zeros(0)
             by_kind[k.name.lower()] = {
-                "messages": self.logical[int(k)],
-                "receptions_offered": self.offered[int(k)],
-                "receptions_delivered": self.delivered[int(k)],
-                "delivery_ratio": (
-                    self.delivered[int(k)] / self.offered[int(k)] if self.offered[int(k)] else None
-                ),
-                "delay_mean_s": float(dl.mean()) if len(dl) else None,
-                "delay_p95_s": float(np.percentile(dl, 95)) if len(dl) else None,
+                "messages": int(self.logical[int(k)][r]),
+                "receptions_offered": offered,
+                "receptions_delivered": done,
+                "delivery_ratio": done / offered if offered else None,
+                "delay_mean_s": float(delays.mean()) if len(delays) else None,
+                "delay_p95_s": float(np.percentile(delays, 95)) if len(delays) else None,
             }
+        a, b = self.off[r], self.off[r + 1]
+        stats = self.backends[r].stats()
         out: dict[str, Any] = {
             "ACM": control / duration_s if duration_s > 0 else 0.0,
             "control_messages": control,
             "messages": by_kind,
-            "network": self.backend.stats(),
-            "status_broadcasts": int(self.proto.status_sent.sum()),
-            "leader_state_changes": int(self.proto.changes.sum()),
+            "network": stats,
+            "routing_overhead_packets": stats.get("routing_packets", 0),
+            "status_broadcasts": int(self.proto.status_sent[a:b].sum()),
+            "leader_state_changes": int(self.proto.changes[a:b].sum()),
+            "leader_age_mean_s": float(self.age_sum[r] / self.age_samples)
+            if self.age_samples
+            else 0.0,
+            "leader_age_max_s": float(self.age_max[r]),
+            "holding_uav_steps": int(self.holding[r]),
         }
-        out["routing_overhead_packets"] = out["network"].get("routing_packets", 0)
         if self.ping is not None:
-            out.update(self.ping.summary(duration_s))
+            out.update(self.ping.summary(duration_s, int(a), int(b)))
         return out
 
     def close(self) -> None:
-        self.backend.close()
+        for b in self.backends:
+            b.close()
 
 
 def _drop_self(tx: Transmissions) -> Transmissions:

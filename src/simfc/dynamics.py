@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simfc.scenario import VehicleSection
+from simfc.vec import dot_rows, norm_rows
 
 FloatArray = NDArray[np.float64]
 G = 9.80665
@@ -28,7 +29,7 @@ G = 9.80665
 
 def clip_norm(v: FloatArray, limit: float) -> FloatArray:
     """Scale the rows of ``v`` whose norm exceeds ``limit`` down to ``limit``."""
-    n2 = np.einsum("ij,ij->i", v, v)
+    n2 = dot_rows(v, v)
     over = n2 > limit * limit
     if not np.any(over):
         return v
@@ -84,14 +85,14 @@ def energy_step(
     """Energy ``(n,)`` (J) used over ``dt`` at ground velocity ``vel`` in ``wind`` ``(n, 2)``,
     eq. (10) with ``d = |v| dt``."""
     air = vel[:, :2] - wind
-    f_d = 0.5 * vehicle.air_density_kgpm3 * vehicle.drag_area_m2 * np.einsum("ij,ij->i", air, air)
-    speed = np.sqrt(np.einsum("ij,ij->i", vel, vel))
+    f_d = 0.5 * vehicle.air_density_kgpm3 * vehicle.drag_area_m2 * dot_rows(air, air)
+    speed = norm_rows(vel)
     v_hat = induced_velocity(vehicle)
     return (v_hat + speed) * (vehicle.mass_kg * G + f_d) * dt / vehicle.efficiency
 
 
 def turn_rate(
-    old_vel: FloatArray, new_vel: FloatArray, omega: FloatArray, dt: float, smoothing_s: float = 1.0
+    old_vel: FloatArray, new_vel: FloatArray, omega: FloatArray, dt: float, smoothing_s: float = 2.0
 ) -> FloatArray:
     """Smoothed turn rate ``(n,)`` (rad/s) from the change of horizontal heading over ``dt``.
 

@@ -67,12 +67,18 @@ def network_totals(pm: PairMetrics, n_intervals: int, dt: float) -> tuple[float,
 
 def order_parameter(vel: FloatArray) -> float:
     """Velocity alignment ``|sum v_i| / sum |v_i|`` in [0, 1] (horizontal velocities)."""
-    v = vel[:, :2]
-    total = float(np.sum(np.hypot(v[:, 0], v[:, 1])))
-    if total == 0.0:
-        return 1.0
-    s = v.sum(axis=0)
-    return float(np.hypot(s[0], s[1]) / total)
+    return float(order_parameters(vel, np.zeros(len(vel), dtype=np.int64), 1)[0])
+
+
+def order_parameters(vel: FloatArray, group: NDArray[np.int64], groups: int) -> FloatArray:
+    """:func:`order_parameter` of each group of rows (``group[i]`` in ``[0, groups)``)."""
+    sx = np.bincount(group, weights=vel[:, 0], minlength=groups)
+    sy = np.bincount(group, weights=vel[:, 1], minlength=groups)
+    total = np.bincount(group, weights=np.hypot(vel[:, 0], vel[:, 1]), minlength=groups)
+    out = np.ones(groups)
+    ok = total > 0
+    out[ok] = np.hypot(sx[ok], sy[ok]) / total[ok]
+    return out
 
 
 def link_graph(pos: FloatArray, r2: float) -> coo_matrix:

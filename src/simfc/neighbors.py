@@ -16,6 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from simfc.vec import dot_rows, norm_rows
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
@@ -37,13 +39,24 @@ class NeighborList:
     cutoff: float
     skin: float
     builds: int = 1
+    group: IntArray | None = None
 
     @classmethod
     def build(
-        cls, pos: FloatArray, ref: FloatArray, cutoff: float, skin: float, builds: int = 1
+        cls,
+        pos: FloatArray,
+        ref: FloatArray,
+        cutoff: float,
+        skin: float,
+        builds: int = 1,
+        group: IntArray | None = None,
     ) -> NeighborList:
+        """Pairs within ``cutoff + skin``; with ``group``, only pairs of one group (one run of a
+        batch, sharing the space with the others but not interacting)."""
         tree = cKDTree(pos, leafsize=16, balanced_tree=False, compact_nodes=False)
         pairs = tree.query_pairs(cutoff + skin, output_type="ndarray").astype(np.int64)
+        if group is not None and len(pairs):
+            pairs = pairs[group[pairs[:, 0]] == group[pairs[:, 1]]]
         if len(pairs) > 1:
             pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]  # tree order is not ours
         return cls(
@@ -53,20 +66,21 @@ class NeighborList:
             cutoff=cutoff,
             skin=skin,
             builds=builds,
+            group=group,
         )
 
     def update(self, pos: FloatArray, ref: FloatArray) -> NeighborList:
         """This list if it is still exact for ``cutoff``, else a new one."""
         moved = pos - ref - self.rel0
-        if float(np.max(np.einsum("ij,ij->i", moved, moved))) <= (0.5 * self.skin) ** 2:
+        if float(np.max(dot_rows(moved, moved))) <= (0.5 * self.skin) ** 2:
             return self
-        return NeighborList.build(pos, ref, self.cutoff, self.skin, self.builds + 1)
+        return NeighborList.build(pos, ref, self.cutoff, self.skin, self.builds + 1, self.group)
 
 
 def pair_offsets(pos: FloatArray, i: IntArray, j: IntArray) -> tuple[FloatArray, FloatArray]:
     """Offsets ``q_i - q_j`` ``(p, 3)`` and distances ``(p,)`` of the pairs ``(i, j)``."""
     off = pos[i] - pos[j]
-    return off, np.sqrt(np.einsum("ij,ij->i", off, off))
+    return off, norm_rows(off)
 
 
 def directed(

@@ -23,23 +23,29 @@ IntArray = NDArray[np.int64]
 
 @dataclass
 class PingAll:
-    """The application's state over a run (run-loop state)."""
+    """The application's state over a run, or a batch of runs (global UAV indices)."""
 
     section: PingAllSection
+    n: int
     src: IntArray  # (p,) the ping pairs: src pings dst
     dst: IntArray
     due: FloatArray  # (n,) next round of each UAV
-    req_t: list[FloatArray] = field(default_factory=list)
-    sent: int = 0
-    ok: int = 0
-    rtt: list[float] = field(default_factory=list)
-    _pending_t: dict[int, float] = field(default_factory=dict)
+    sent: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    ok: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    _rtt: list[tuple[IntArray, FloatArray]] = field(default_factory=list)
+    _pending: dict[int, tuple[float, int]] = field(default_factory=dict)
     _pending_reply: list[tuple[IntArray, IntArray, IntArray, FloatArray]] = field(
         default_factory=list
     )
 
-    @classmethod
-    def start(cls, section: PingAllSection, n: int, rng: np.random.Generator) -> PingAll:
+    def __post_init__(self) -> None:
+        self.sent = np.zeros(self.n, dtype=np.int64)
+        self.ok = np.zeros(self.n, dtype=np.int64)
+
+    @staticmethod
+    def _pairs(
+        section: PingAllSection, n: int, rng: np.random.Generator
+    ) -> tuple[IntArray, IntArray, FloatArray]:
         if section.peers is None or section.peers >= n - 1:
             a, b = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
             keep = a != b
@@ -52,7 +58,26 @@ class PingAll:
                 others = np.delete(np.arange(n), i)
                 dst[i * k : (i + 1) * k] = rng.choice(others, size=k, replace=False)
         due = section.start_s + rng.random(n) * section.interval_s
-        return cls(section=section, src=src, dst=dst, due=due)
+        return src, dst, due
+
+    @classmethod
+    def start(cls, section: PingAllSection, n: int, rng: np.random.Generator) -> PingAll:
+        return cls.start_many(section, [n], [rng])
+
+    @classmethod
+    def start_many(
+        cls, section: PingAllSection, sizes: list[int], rngs: list[np.random.Generator]
+    ) -> PingAll:
+        """PingAll in several runs at once: pings never cross from one run to another."""
+        parts = [cls._pairs(section, n, g) for n, g in zip(sizes, rngs, strict=True)]
+        off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        return cls(
+            section=section,
+            n=int(off[-1]),
+            src=np.concatenate([p[0] + o for p, o in zip(parts, off, strict=False)]),
+            dst=np.concatenate([p[1] + o for p, o in zip(parts, off, strict=False)]),
+            due=np.concatenate([p[2] for p in parts]),
+        )
 
     def requests(self, t: float) -> tuple[IntArray, IntArray]:
         """The (src, dst) pairs whose ping round is due at control time ``t``."""
@@ -63,10 +88,10 @@ class PingAll:
         sel = fire[self.src]
         return self.src[sel], self.dst[sel]
 
-    def sent_requests(self, ids: IntArray, t: float) -> None:
-        for i in ids.tolist():
-            self._pending_t[i] = t
-        self.sent += len(ids)
+    def sent_requests(self, ids: IntArray, src: IntArray, t: float) -> None:
+        for i, s in zip(ids.tolist(), src.tolist(), strict=True):
+            self._pending[i] = (t, s)
+        self.sent += np.bincount(src, minlength=self.n)
 
     def requests_arrived(
         self, req_id: IntArray, at: IntArray, frm: IntArray, t_arrive: FloatArray
@@ -82,25 +107,45 @@ class PingAll:
             return z, z, z, np.zeros(0)
         parts = self._pending_reply
         self._pending_reply = []
-        return tuple(np.concatenate(c) for c in zip(*parts, strict=True))  # type: ignore[return-value]
+        req = np.concatenate([p[0] for p in parts])
+        at = np.concatenate([p[1] for p in parts])
+        to = np.concatenate([p[2] for p in parts])
+        ta = np.concatenate([p[3] for p in parts])
+        return req, at, to, ta
 
     def replies_arrived(self, req_id: IntArray, t_arrive: FloatArray) -> None:
+        srcs, rtts = [], []
         for r, ta in zip(req_id.tolist(), t_arrive.tolist(), strict=True):
-            t0 = self._pending_t.pop(r, None)
-            if t0 is not None and ta - t0 <= self.section.timeout_s:
-                self.ok += 1
-                self.rtt.append(ta - t0)
+            entry = self._pending.pop(r, None)
+            if entry is not None and ta - entry[0] <= self.section.timeout_s:
+                srcs.append(entry[1])
+                rtts.append(ta - entry[0])
+        if srcs:
+            s = np.asarray(srcs, dtype=np.int64)
+            self.ok += np.bincount(s, minlength=self.n)
+            self._rtt.append((s, np.asarray(rtts)))
 
-    def summary(self, end_s: float) -> dict[str, float | int]:
-        """NLP and friends; pings too close to the end to be judged are left out."""
-        late = sum(1 for t0 in self._pending_t.values() if t0 > end_s - self.section.timeout_s)
-        judged = self.sent - late
-        lost = judged - self.ok
-        rtt = np.asarray(self.rtt)
+    def summary(self, end_s: float, a: int = 0, b: int | None = None) -> dict[str, float | int]:
+        """NLP and friends of the UAVs ``a..b`` (one run); pings too close to the end to be
+        judged are left out."""
+        b = self.n if b is None else b
+        late = sum(
+            1
+            for t0, s in self._pending.values()
+            if a <= s < b and t0 > end_s - self.section.timeout_s
+        )
+        judged = int(self.sent[a:b].sum()) - late
+        ok = int(self.ok[a:b].sum())
+        lost = judged - ok
+        rtt = (
+            np.concatenate([r[(s >= a) & (s < b)] for s, r in self._rtt])
+            if self._rtt
+            else np.zeros(0)
+        )
         return {
             "NLP": int(lost),
             "pings_sent": int(judged),
-            "pings_ok": int(self.ok),
+            "pings_ok": ok,
             "ping_loss_ratio": float(lost / judged) if judged else 0.0,
             "ping_rtt_mean_s": float(rtt.mean()) if len(rtt) else float("nan"),
             "ping_rtt_p95_s": float(np.percentile(rtt, 95)) if len(rtt) else float("nan"),

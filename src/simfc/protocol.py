@@ -22,7 +22,8 @@ unsynchronised devices do. The same functions serve a field agent with ``n = 1``
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,6 +57,26 @@ class ProtocolState:
     beacon_due: FloatArray
     status_sent: NDArray[np.int64]
     changes: NDArray[np.int64]
+
+
+class Periods(Protocol):
+    """Where the periods come from: a ``TimingSection``, or per-UAV arrays for a batch."""
+
+    @property
+    def T1_s(self) -> float | FloatArray: ...
+    @property
+    def T21_s(self) -> float | FloatArray: ...
+    @property
+    def T22_s(self) -> float | FloatArray: ...
+
+
+def concat(parts: list[ProtocolState]) -> ProtocolState:
+    """The timers of several runs as one state (a batch)."""
+    if len(parts) == 1:
+        return parts[0]
+    return ProtocolState(
+        *(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(ProtocolState))
+    )
 
 
 def init(
@@ -96,7 +117,7 @@ def state_changed(
 
 
 def leader_step(
-    timing: TimingSection,
+    timing: Periods,
     protocol: ProtocolSection,
     st: ProtocolState,
     t: float,
@@ -130,18 +151,24 @@ def leader_step(
     return new, send
 
 
-def periodic_step(due: FloatArray, period: float, t: float) -> tuple[FloatArray, BoolArray]:
-    """A plain periodic timer: who fires at ``t``, and the next due times (phase kept)."""
+def periodic_step(
+    due: FloatArray, period: float | FloatArray, t: float
+) -> tuple[FloatArray, BoolArray]:
+    """A plain periodic timer: who fires at ``t``, and the next due times (phase kept).
+
+    ``period`` is one value or one per UAV; a period of 0 or inf never re-arms.
+    """
     fire = t + EPS >= due
-    if period <= 0 or not np.isfinite(period):
-        return due, fire
+    per = np.asarray(period, dtype=np.float64)
+    ok = (per > 0) & np.isfinite(per)
+    safe = np.where(ok, per, 1.0)
     # skip whole periods missed (a period shorter than T0 fires once per control period)
-    missed = np.floor((t + EPS - due) / period) + 1.0
-    return np.where(fire, due + np.maximum(missed, 1.0) * period, due), fire
+    missed = np.floor((t + EPS - due) / safe) + 1.0
+    return np.where(fire & ok, due + np.maximum(missed, 1.0) * safe, due), fire
 
 
 def follower_step(
-    timing: TimingSection, protocol: ProtocolSection, st: ProtocolState, t: float
+    timing: Periods, protocol: ProtocolSection, st: ProtocolState, t: float
 ) -> tuple[ProtocolState, BoolArray, BoolArray]:
     """Location (every T1) and beacon (every ``beacon_s``) timers at ``t``.
 

@@ -11,6 +11,7 @@ the smallest nearest-neighbour distance over the recorded samples.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,23 +20,33 @@ from simfc import metrics as m
 from simfc.neighbors import nearest_distance
 from simfc.scenario import MetricsSection
 from simfc.swarm import Hierarchy, SwarmState
+from simfc.vec import norm_rows
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
 class Recorder:
-    """Accumulates one run's samples. The run loop is its only caller."""
+    """Accumulates the samples of a batch of runs (one run is a batch of one).
+
+    UAV and pair arrays are global over the batch; :meth:`replica` cuts out one run's view.
+    The run loop is the only caller.
+    """
 
     def __init__(
         self,
-        hierarchy: Hierarchy,
+        hierarchies: list[Hierarchy],
         r1: float,
         r2: float,
         T0: float,
         section: MetricsSection,
     ) -> None:
-        self.h = hierarchy
+        self.hs = hierarchies
+        sizes = [h.n for h in hierarchies]
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.n = int(self.offsets[-1])
+        self.R = len(hierarchies)
+        self.replica_of = np.repeat(np.arange(self.R), sizes)
         self.r1, self.r2, self.T0 = r1, r2, T0
         self.metric_every = max(1, round(section.interval_s / T0))
         self.record_every = max(1, round(section.record_interval_s / T0))
@@ -43,7 +54,10 @@ class Recorder:
         self.warmup_steps = math.ceil(section.warmup_s / T0 - 1e-9)
         self.conn_max = section.connectivity_max_uavs
         self.conn_every = max(1, round(section.connectivity_interval_s / T0))
-        self.follower, self.leader = hierarchy.pairs()
+        fl = [h.pairs() for h in hierarchies]
+        self.follower = np.concatenate([f + o for (f, _), o in zip(fl, self.offsets, strict=False)])
+        self.leader = np.concatenate([ld + o for (_, ld), o in zip(fl, self.offsets, strict=False)])
+        self.pair_offsets = np.concatenate([[0], np.cumsum([len(f) for f, _ in fl])])
         p = len(self.follower)
         self.d_samples: list[FloatArray] = []
         self.d_min = np.full(p, np.inf)
@@ -53,22 +67,23 @@ class Recorder:
         self.t_rec: list[float] = []
         self.pos_rec: list[FloatArray] = []
         self.vel_rec: list[FloatArray] = []
-        self.order: list[float] = []
-        self.components: list[int] = []
-        self.algebraic: list[float] = []
-        self.close_min = math.inf
+        self.order: list[FloatArray] = []
+        self.components: list[list[int]] = [[] for _ in hierarchies]
+        self.algebraic: list[list[float]] = [[] for _ in hierarchies]
+        self.close_min = np.full(self.R, np.inf)
         self.collision_keys: list[IntArray] = []
 
     def lf_distances(self, pos: FloatArray) -> FloatArray:
         d = pos[self.follower] - pos[self.leader]
-        return np.sqrt(np.einsum("ij,ij->i", d, d))
+        return norm_rows(d)
 
     def observe(
         self, step: int, state: SwarmState, pair_i: IntArray, pair_j: IntArray, pair_d: FloatArray
     ) -> None:
         """Record the state after ``step`` control periods (``step = 0`` is the start).
 
-        ``pair_i, pair_j, pair_d``: the neighbour list's pairs (i < j) and their distances.
+        ``pair_i, pair_j, pair_d``: the neighbour list's pairs (i < j, one run each) and their
+        distances.
         """
         d = self.lf_distances(state.pos)
         np.minimum(self.d_min, d, out=self.d_min)
@@ -77,29 +92,86 @@ class Recorder:
             self.outside += (d < self.r1) | (d > self.r2)
             self.checked += 1
         if len(pair_d):
-            k = int(np.argmin(pair_d))
-            self.close_min = min(self.close_min, float(pair_d[k]))
+            np.minimum.at(self.close_min, self.replica_of[pair_i], pair_d)
             hit = pair_d < self.r1
             if np.any(hit):
-                self.collision_keys.append(pair_i[hit] * self.h.n + pair_j[hit])
+                self.collision_keys.append(pair_i[hit] * self.n + pair_j[hit])
         if step % self.metric_every == 0:
             self.d_samples.append(d)
-            self.order.append(m.order_parameter(state.vel))
-        if step % self.conn_every == 0 and self.h.n <= self.conn_max:
-            comps, lam = m.connectivity(state.pos, self.r2, self.conn_max)
-            self.components.append(comps)
-            self.algebraic.append(lam)
+            self.order.append(m.order_parameters(state.vel, self.replica_of, self.R))
+        if step % self.conn_every == 0:
+            for r, h in enumerate(self.hs):
+                if h.n <= self.conn_max:
+                    a, b = self.offsets[r], self.offsets[r + 1]
+                    comps, lam = m.connectivity(state.pos[a:b], self.r2, self.conn_max)
+                    self.components[r].append(comps)
+                    self.algebraic[r].append(lam)
         if step % self.record_every == 0:
             self.t_rec.append(state.t)
             self.pos_rec.append(state.pos.copy())
             self.vel_rec.append(state.vel.copy())
 
+    def replica(self, r: int) -> RecorderView:
+        """Run ``r``'s samples, with its own (local) UAV indices."""
+        a, b = int(self.offsets[r]), int(self.offsets[r + 1])
+        pa, pb = int(self.pair_offsets[r]), int(self.pair_offsets[r + 1])
+        keys = (
+            np.unique(np.concatenate(self.collision_keys))
+            if self.collision_keys
+            else np.zeros(0, dtype=np.int64)
+        )
+        ci, cj = keys // self.n, keys % self.n
+        mine = (ci >= a) & (ci < b)
+        return RecorderView(
+            h=self.hs[r],
+            r1=self.r1,
+            dt_metric=self.dt_metric,
+            follower=self.follower[pa:pb] - a,
+            leader=self.leader[pa:pb] - a,
+            d_samples=[row[pa:pb] for row in self.d_samples],
+            d_min=self.d_min[pa:pb],
+            d_max=self.d_max[pa:pb],
+            outside=self.outside[pa:pb],
+            checked=self.checked,
+            t_rec=self.t_rec,
+            pos_rec=[p[a:b] for p in self.pos_rec],
+            vel_rec=[v[a:b] for v in self.vel_rec],
+            order=[float(o[r]) for o in self.order],
+            components=self.components[r],
+            algebraic=self.algebraic[r],
+            close_min=float(self.close_min[r]),
+            collision_pairs=[
+                (int(x) - a, int(y) - a) for x, y in zip(ci[mine], cj[mine], strict=True)
+            ],
+        )
+
+
+@dataclass(frozen=True)
+class RecorderView:
+    """One run's samples (see :class:`Recorder`)."""
+
+    h: Hierarchy
+    r1: float
+    dt_metric: float
+    follower: IntArray
+    leader: IntArray
+    d_samples: list[FloatArray]
+    d_min: FloatArray
+    d_max: FloatArray
+    outside: NDArray[np.int64]
+    checked: int
+    t_rec: list[float]
+    pos_rec: list[FloatArray]
+    vel_rec: list[FloatArray]
+    order: list[float]
+    components: list[int]
+    algebraic: list[float]
+    close_min: float
+    collision_pairs: list[tuple[int, int]]
+
     def collisions(self) -> list[tuple[int, int]]:
         """The distinct UAV pairs ``(i, j)``, i < j, that came closer than r1 at some step."""
-        if not self.collision_keys:
-            return []
-        keys = np.unique(np.concatenate(self.collision_keys))
-        return [(int(k) // self.h.n, int(k) % self.h.n) for k in keys]
+        return self.collision_pairs
 
     def min_separation(self, cutoff: float) -> float:
         if self.close_min < cutoff:

@@ -249,8 +249,9 @@ class ProtocolSection(_Model):
     A leader's flying state has changed when its turn rate moved by more than
     ``omega_threshold_radps`` (default: a standard-rate turn, 3 deg/s, the smallest manoeuvre
     aviation names) or its speed by more than ``speed_threshold_mps`` (10 % of the paper's
-    cruise speed) since its last broadcast; gust noise stays below both. Followers also send a presence beacon on their cluster channel every
-    ``beacon_s`` (0: never), so that siblings can range them by RSS before they are threats.
+    cruise speed) since its last broadcast; gust noise stays below both. Followers also send a
+    presence beacon on their cluster channel every ``beacon_s`` (0: never), so that siblings
+    can range them by RSS before they are threats.
     Sizes are the UDP payloads of the wire format (``docs/wire-format.md``).
     """
 
@@ -286,6 +287,18 @@ class ChannelSection(_Model):
     neighbor_hold_s: PositiveFloat = 6.0
     hello_bytes: Annotated[int, Field(ge=1)] = 48
     tc_bytes: Annotated[int, Field(ge=1)] = 64
+    # added with the channel backend (docs/network.md gives each one's source)
+    basic_rate_mbps: PositiveFloat = 6.0  # broadcasts and ACKs (802.11a/g mandatory rate)
+    sifs_us: PositiveFloat = 16.0  # 802.11a SIFS (802.11g: 10 us + 6 us signal extension)
+    preamble_us: PositiveFloat = 20.0  # OFDM PLCP preamble (16 us) + SIGNAL symbol (4 us)
+    symbol_us: PositiveFloat = 4.0  # OFDM symbol (3.2 us + 0.8 us guard interval)
+    mac_overhead_bytes: Annotated[int, Field(ge=0)] = 36  # MAC header 24 + FCS 4 + LLC/SNAP 8
+    ip_udp_overhead_bytes: Annotated[int, Field(ge=0)] = 28  # IPv4 20 + UDP 8
+    ack_bytes: Annotated[int, Field(ge=1)] = 14  # 802.11 ACK frame
+    cw_max: Annotated[int, Field(ge=1)] = 1023  # 802.11a/g aCWmax
+    interference_floor_dbm: float = -95.0  # weaker interferers are ignored (= noise floor)
+    interference_margin_db: NonNegFloat = 10.0  # ... and those this far below what could hurt
+    topology_hold_s: PositiveFloat = 15.0  # OLSR TOP_HOLD_TIME = 3 x TC_INTERVAL
 
 
 class NetworkSection(_Model):

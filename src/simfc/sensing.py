@@ -32,9 +32,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simfc.controllers.base import Observation
-from simfc.network.propagation import BAND_2G4, distance_m, rss_dbm
+from simfc.network.propagation import BAND_2G4, BAND_5G, distance_m, rss_dbm
 from simfc.scenario import GnssSection, RssSection, SensingSection
 from simfc.swarm import SwarmState
+from simfc.vec import dot_rows, norm_rows
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -60,7 +61,7 @@ def ideal_observation(
             pair_offset: their true offsets ``q_i - q_j``.
         r1: the safe distance of eq. (3) (m).
     """
-    d2 = np.einsum("ij,ij->i", pair_offset, pair_offset)
+    d2 = dot_rows(pair_offset, pair_offset)
     return Observation(
         pos=state.pos,
         vel=state.vel,
@@ -191,35 +192,44 @@ class Knowledge:
             band=np.zeros(0, dtype=np.int64),
         )
 
+    def rows_of(self, keys: IntArray) -> tuple[IntArray, BoolArray]:
+        """Rows of ``keys`` in the table and whether each is present."""
+        rows = np.searchsorted(self.key, keys)
+        if len(self.key) == 0:
+            return rows, np.zeros(len(keys), dtype=bool)
+        found = self.key[np.minimum(rows, len(self.key) - 1)] == keys
+        return rows, found
+
     def with_keys(self, keys: IntArray, band: IntArray) -> tuple[Knowledge, IntArray]:
         """This table with ``keys`` present (new rows empty); returns it and the keys' rows."""
-        new = np.setdiff1d(keys, self.key, assume_unique=False)
-        kn = self
-        if len(new):
-            ub, first = np.unique(keys, return_index=True)
-            new_band = band[first][np.searchsorted(ub, new)]
-            allk = np.concatenate([self.key, new])
-            order = np.argsort(allk, kind="stable")
-            m = len(new)
+        rows, found = self.rows_of(keys)
+        if bool(np.all(found)):
+            return self, rows
+        new, first = np.unique(keys[~found], return_index=True)
+        new_band = band[~found][first]
+        allk = np.concatenate([self.key, new])
+        order = np.argsort(allk, kind="stable")
+        m = len(new)
 
-            def grow(a: Any, fill: float) -> Any:
-                pad = np.full((m, *a.shape[1:]), fill, dtype=a.dtype)
-                return np.concatenate([a, pad])[order]
+        def grow(a: Any, fill: float) -> Any:
+            pad = np.full((m, *a.shape[1:]), fill, dtype=a.dtype)
+            return np.concatenate([a, pad])[order]
 
-            kn = replace(
-                self,
-                key=allk[order],
-                nb_pos=grow(self.nb_pos, 0.0),
-                nb_vel=grow(self.nb_vel, 0.0),
-                nb_stamp=grow(self.nb_stamp, np.nan),
-                erss=grow(self.erss, np.nan),
-                rss_stamp=grow(self.rss_stamp, np.nan),
-                band=np.concatenate([self.band, new_band])[order],
-            )
+        kn = replace(
+            self,
+            key=allk[order],
+            nb_pos=grow(self.nb_pos, 0.0),
+            nb_vel=grow(self.nb_vel, 0.0),
+            nb_stamp=grow(self.nb_stamp, np.nan),
+            erss=grow(self.erss, np.nan),
+            rss_stamp=grow(self.rss_stamp, np.nan),
+            band=np.concatenate([self.band, new_band])[order],
+        )
         return kn, np.searchsorted(kn.key, keys)
 
-    def forget(self, t: float, horizon_s: float) -> Knowledge:
-        """Drop neighbours heard from (by message or RSS) longer ago than ``horizon_s``."""
+    def forget(self, t: float, horizon_s: float | FloatArray) -> Knowledge:
+        """Drop neighbours heard from (by message or RSS) longer ago than ``horizon_s`` (one
+        value, or one per table row)."""
         seen = np.fmax(
             np.nan_to_num(self.nb_stamp, nan=-np.inf), np.nan_to_num(self.rss_stamp, nan=-np.inf)
         )
@@ -304,17 +314,11 @@ def update_neighbors(
 
 def lookup_erss(kn: Knowledge, i: IntArray, j: IntArray) -> tuple[FloatArray, FloatArray]:
     """``(erss, rss_stamp)`` of pairs ``(i, j)``; NaN where unknown."""
-    keys = i * kn.n + j
-    rows = np.searchsorted(kn.key, keys)
-    rows_c = np.minimum(rows, max(len(kn.key) - 1, 0))
-    found = (
-        (len(kn.key) > 0) & (kn.key[rows_c] == keys)
-        if len(kn.key)
-        else np.zeros(len(keys), dtype=bool)
-    )
-    erss = np.where(found, kn.erss[rows_c] if len(kn.key) else np.nan, np.nan)
-    stamp = np.where(found, kn.rss_stamp[rows_c] if len(kn.key) else np.nan, np.nan)
-    return erss, stamp
+    rows, found = kn.rows_of(i * kn.n + j)
+    if not np.any(found):
+        return np.full(len(i), np.nan), np.full(len(i), np.nan)
+    rows = np.minimum(rows, len(kn.key) - 1)
+    return np.where(found, kn.erss[rows], np.nan), np.where(found, kn.rss_stamp[rows], np.nan)
 
 
 def fused_distance(
@@ -369,7 +373,7 @@ def update_leader(
     # GNSS direction: the leader's reported position carried to the reception time
     lead_now = pos + vel * (t - stamp)[:, None]
     off = own_est - lead_now
-    gnss_d = np.sqrt(np.einsum("ij,ij->i", off, off))
+    gnss_d = norm_rows(off)
     erss, rss_t = lookup_erss(kn, dst, src)
     d = fused_distance(section, r2, gnss_d, erss, rss_t, band, t)
     unit = off / np.maximum(gnss_d, 1e-9)[:, None]
@@ -398,7 +402,8 @@ def realistic_observation(
     own_vel: FloatArray,
     has_leader: BoolArray,
     neighbor_mask: BoolArray,
-    neighbor_timeout_s: float,
+    neighbor_timeout_s: float | FloatArray,
+    radius: float = np.inf,
 ) -> tuple[Observation, IntArray]:
     """The controller's input from knowledge alone, and the neighbour j of each of its pairs.
 
@@ -407,20 +412,33 @@ def realistic_observation(
         has_leader: ``(n,)`` False for the root.
         neighbor_mask: ``(len(kn.key),)`` which table rows are neighbours the controller may use
             (siblings, or all, per the controller).
-        neighbor_timeout_s: a neighbour report older than this is not used.
+        neighbor_timeout_s: a neighbour report older than this is not used (one value, or one
+            per table row).
+        radius: only neighbours estimated within this distance are passed on (the controller's
+            neighbour radius); a fresh RSS estimate weaker than the mean RSS at twice the
+            radius rules a row out before any geometry is computed.
     """
     age = t - kn.leader_stamp
     known = has_leader & (age <= section.leader_timeout_s)
-    fresh = neighbor_mask & (t - np.nan_to_num(kn.nb_stamp, nan=-np.inf) <= neighbor_timeout_s)
+    # (comparisons with NaN, "never", are False)
+    fresh = neighbor_mask & (t - kn.nb_stamp <= neighbor_timeout_s)
+    if np.isfinite(radius):
+        far = rss_max_dbm(section.rss, np.array([BAND_2G4, BAND_5G]), 2.0 * radius)
+        weak = kn.erss < np.where(kn.band == BAND_2G4, far[0], far[1])
+        fresh &= ~(weak & (t - kn.rss_stamp <= RSS_FRESH_S))
     rows = np.flatnonzero(fresh)
     i = kn.key[rows] // kn.n
     j = kn.key[rows] % kn.n
     pred = kn.nb_pos[rows] + kn.nb_vel[rows] * (t - kn.nb_stamp[rows])[:, None]
     off = own_est[i] - pred
-    gnss_d = np.sqrt(np.einsum("ij,ij->i", off, off))
+    gnss_d = norm_rows(off)
     erss, rss_t, band = kn.erss[rows], kn.rss_stamp[rows], kn.band[rows]
     d = fused_distance(section, r2, gnss_d, erss, rss_t, band, t)
     off = off / np.maximum(gnss_d, 1e-9)[:, None] * d[:, None]
+    near = d <= radius
+    if not np.all(near):
+        rows, i, j, off, d = rows[near], i[near], j[near], off[near], d[near]
+        erss, rss_t, band = erss[near], rss_t[near], band[near]
     rss_ok = ~np.isnan(erss) & (t - np.nan_to_num(rss_t, nan=-np.inf) <= RSS_FRESH_S)
     threat = rss_ok & (np.nan_to_num(erss, nan=-np.inf) >= rss_max_dbm(section.rss, band, r1))
     obs = Observation(

@@ -30,10 +30,11 @@ from simfc import trajectory as traj
 from simfc.comms import Comms
 from simfc.controllers.base import FlockingParams
 from simfc.neighbors import NeighborList, pair_offsets
-from simfc.recorder import Recorder
+from simfc.recorder import Recorder, RecorderView
 from simfc.rng import stream
 from simfc.scenario import Scenario, root_duration_s
 from simfc.swarm import Hierarchy, SwarmState, build_hierarchy, initial_positions, layer_altitudes
+from simfc.vec import norm_rows
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -125,6 +126,34 @@ def root_command(world: World, state: SwarmState, t: float) -> FloatArray:
     return cmd
 
 
+def _near_pairs(
+    state: SwarmState, nl: NeighborList
+) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
+    """The listed pairs closer than the list's cutoff: ``(i, j, q_i - q_j, distance)``."""
+    off, d = pair_offsets(state.pos, nl.i, nl.j)
+    close = d < nl.cutoff
+    return nl.i[close], nl.j[close], off[close], d[close]
+
+
+# Sections that every run of a batch must share (they enter the vectorised step as scalars).
+SHARED_SECTIONS = ("flocking", "vehicle", "metrics", "sensing", "network", "pingall", "protocol")
+
+
+def _batch_key(world: World) -> tuple[Any, ...]:
+    sc = world.scenario
+    shared = tuple(getattr(sc, name).model_dump_json() for name in SHARED_SECTIONS)
+    extra = (sc.wind.mean_mps, sc.wind.direction_deg, sc.timing.T0_s)
+    return (world.steps, *shared, *extra)
+
+
+def batch_groups(scenarios: list[Scenario]) -> list[list[int]]:
+    """Indices of ``scenarios`` grouped into batches that can run as one vectorised state."""
+    groups: dict[tuple[Any, ...], list[int]] = {}
+    for k, sc in enumerate(scenarios):
+        groups.setdefault(_batch_key(build_world(sc)), []).append(k)
+    return list(groups.values())
+
+
 def simulate(
     scenario: Scenario, progress: Callable[[float, float], None] | None = None
 ) -> RunResult:
@@ -134,52 +163,110 @@ def simulate(
         scenario: a validated scenario.
         progress: called as ``progress(t_done_s, duration_s)`` now and then.
     """
-    world = build_world(scenario)
-    sc = scenario
-    h = world.hierarchy
-    p = world.params
-    T0 = world.T0
-    spec = controllers.spec(sc.flocking.controller)
-    control = spec.control
-    seed = sc.scenario.seed
-    wind_rng = stream(seed, "wind")
-    w_mean = environment.mean_wind(sc.wind)
-    gust = environment.initial_gusts(sc.wind, h.n, wind_rng)
+    return simulate_batch([scenario], progress)[0]
 
-    state = initial_state(world)
+
+def simulate_many(scenarios: list[Scenario]) -> list[RunResult]:
+    """Run many scenarios, batching those that can share one vectorised state."""
+    out: list[RunResult | None] = [None] * len(scenarios)
+    for group in batch_groups(scenarios):
+        for k, res in zip(group, simulate_batch([scenarios[k] for k in group]), strict=True):
+            out[k] = res
+    return [r for r in out if r is not None]
+
+
+def simulate_batch(
+    scenarios: list[Scenario], progress: Callable[[float, float], None] | None = None
+) -> list[RunResult]:
+    """Run several scenarios as one vectorised state (replicas, parameter variants).
+
+    The runs share nothing but the arrays: every random stream, network backend, PingAll and
+    metric is per run, and every operation is row-wise or per run, so each run's numbers are
+    exactly those it gives alone. They must agree on the sections in ``SHARED_SECTIONS``, the
+    control period, the mean wind and the run length (:func:`batch_groups` sorts them out).
+
+    Raises:
+        InputError: on a bad scenario. ValueError: if the runs cannot share a batch.
+    """
+    worlds = [build_world(sc) for sc in scenarios]
+    if len({_batch_key(w) for w in worlds}) != 1:
+        raise ValueError("these scenarios cannot run as one batch; use simulate_many")
+    w0 = worlds[0]
+    sc0 = w0.scenario
+    p = w0.params
+    T0 = w0.T0
+    R = len(worlds)
+    spec = controllers.spec(sc0.flocking.controller)
+    control = spec.control
+    hs = [w.hierarchy for w in worlds]
+    sizes = [h.n for h in hs]
+    off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    replica = np.repeat(np.arange(R), sizes)
+    roots = np.asarray([w.hierarchy.root for w in worlds], dtype=np.int64) + off[:-1]
+    root_of = roots[replica]
+    z_ref = np.concatenate([w.z_ref for w in worlds])
+    steps = w0.steps
+    # the roots' paths at every control time, sampled once
+    times: FloatArray = np.arange(steps + 1, dtype=np.float64) * T0
+    paths = [w.trajectory.sample(times) for w in worlds]
+    path_pos = np.stack([s.pos for s in paths], axis=1)  # (steps + 1, R, 2)
+    path_vel = np.stack([s.vel for s in paths], axis=1)
+    gain = sc0.flocking.root_gain_per_s
+    wind_rngs = [stream(w.scenario.scenario.seed, "wind") for w in worlds]
+    w_mean = environment.mean_wind(sc0.wind)
+    gust = np.concatenate(
+        [
+            environment.initial_gusts(w.scenario.wind, w.hierarchy.n, g)
+            for w, g in zip(worlds, wind_rngs, strict=True)
+        ]
+    )
+
+    states = [initial_state(w) for w in worlds]
+    state = SwarmState(
+        t=0.0,
+        pos=np.concatenate([s.pos for s in states]),
+        vel=np.concatenate([s.vel for s in states]),
+        omega=np.concatenate([s.omega for s in states]),
+        energy=np.zeros(int(off[-1])),
+        distance=np.zeros(int(off[-1])),
+    )
     cutoff = max(2.0 * p.r1, 1.5 * spec.neighbor_radius(p))
     skin = max(2.0 * p.r1, 0.25 * cutoff)
-    nl = NeighborList.build(state.pos, state.pos[h.root], cutoff, skin)
-    rec = Recorder(h, p.r1, p.r2, T0, sc.metrics)
-    comms = Comms(sc, h, spec, state)
-    off, d = pair_offsets(state.pos, nl.i, nl.j)
-    rec.observe(0, state, nl.i, nl.j, d)
-    report_every = max(1, world.steps // 100)
+    nl = NeighborList.build(state.pos, state.pos[root_of], cutoff, skin, group=replica)
+    rec = Recorder(hs, p.r1, p.r2, T0, sc0.metrics)
+    comms = Comms([w.scenario for w in worlds], hs, spec, state)
+    # pairs closer than the cutoff: exactly the same set whenever the list was built
+    near = _near_pairs(state, nl)
+    rec.observe(0, state, near[0], near[1], near[3])
+    report_every = max(1, steps // 100)
     prev_cmd = state.vel.copy()
     try:
-        for k in range(world.steps):
+        for k in range(steps):
             t = k * T0
-            new_gust = environment.step_gusts(sc.wind, gust, T0, wind_rng)
+            new_gust = (
+                np.concatenate(
+                    [
+                        environment.step_gusts(w.scenario.wind, gust[off[r] : off[r + 1]], T0, g)
+                        for r, (w, g) in enumerate(zip(worlds, wind_rngs, strict=True))
+                    ]
+                )
+                if R > 1
+                else environment.step_gusts(sc0.wind, gust, T0, wind_rngs[0])
+            )
             # sensing -> controller -> protocol and network
-            obs, own_est = comms.observe(t, state, nl, off, d)
+            obs, own_est = comms.observe(t, state, *near)
             v_cmd = control(obs, p)
-            v_cmd[h.root] = root_command(world, state, t)
-            comms.send(t, state, own_est, nl)
+            v_cmd[roots, :2] = path_vel[k] + gain * (path_pos[k] - state.pos[roots, :2])
+            v_cmd[roots, 2] = 0.0
+            comms.send(t, state, own_est, near[0], near[1])
             # dynamics
             pos, vel = dynamics.step(
-                sc.vehicle,
-                p.v_max,
-                state.pos,
-                state.vel,
-                v_cmd,
-                world.z_ref,
-                new_gust - gust,
-                T0,
+                sc0.vehicle, p.v_max, state.pos, state.vel, v_cmd, z_ref, new_gust - gust, T0
             )
             gust = new_gust
             omega = dynamics.turn_rate(prev_cmd, v_cmd, state.omega, T0)
             prev_cmd = v_cmd
-            energy = state.energy + dynamics.energy_step(sc.vehicle, vel, w_mean + gust, T0)
+            energy = state.energy + dynamics.energy_step(sc0.vehicle, vel, w_mean + gust, T0)
             step_len = pos - state.pos
             state = SwarmState(
                 t=(k + 1) * T0,
@@ -187,26 +274,43 @@ def simulate(
                 vel=vel,
                 omega=omega,
                 energy=energy,
-                distance=state.distance + np.sqrt(np.einsum("ij,ij->i", step_len, step_len)),
+                distance=state.distance + norm_rows(step_len),
             )
             # neighbour list, recorder
-            nl = nl.update(state.pos, state.pos[h.root])
-            off, d = pair_offsets(state.pos, nl.i, nl.j)
-            rec.observe(k + 1, state, nl.i, nl.j, d)
+            nl = nl.update(state.pos, state.pos[root_of])
+            near = _near_pairs(state, nl)
+            rec.observe(k + 1, state, near[0], near[1], near[3])
             if progress is not None and (k + 1) % report_every == 0:
-                progress(state.t, world.steps * T0)
+                progress(state.t, steps * T0)
     finally:
         comms.close()
-    metrics = summarize(world, state, rec, nl)
-    metrics.update(comms.summary(state.t))
-    return RunResult(scenario=sc, metrics=metrics, trajectory=rec.trajectory_columns())
+    results = []
+    for r, w in enumerate(worlds):
+        a, b = int(off[r]), int(off[r + 1])
+        sr = SwarmState(
+            t=state.t,
+            pos=state.pos[a:b],
+            vel=state.vel[a:b],
+            omega=state.omega[a:b],
+            energy=state.energy[a:b],
+            distance=state.distance[a:b],
+        )
+        view = rec.replica(r)
+        metrics = summarize(w, sr, view, nl)
+        metrics.update(comms.summary(r, state.t))
+        results.append(
+            RunResult(scenario=w.scenario, metrics=metrics, trajectory=view.trajectory_columns())
+        )
+    return results
 
 
 def _clean(x: float) -> float | None:
     return None if not math.isfinite(x) else float(x)
 
 
-def summarize(world: World, state: SwarmState, rec: Recorder, nl: NeighborList) -> dict[str, Any]:
+def summarize(
+    world: World, state: SwarmState, rec: RecorderView, nl: NeighborList
+) -> dict[str, Any]:
     """The run's ``metrics.json`` content."""
     h = world.hierarchy
     d = np.asarray(rec.d_samples)
@@ -264,7 +368,6 @@ def summarize(world: World, state: SwarmState, rec: Recorder, nl: NeighborList) 
             for i in range(h.n)
             if i != h.root and root_energy > 0
         },
-        "neighbor_list_builds": nl.builds,
         "claims": {
             "EECR_below_3pct": eecr_ok,
             "AAD_below_0.025": aad_ok,

@@ -60,10 +60,8 @@ class Hierarchy:
             raise InputError("id", f"no UAV called {uav_id!r} in this swarm") from None
 
     def leader_of(self) -> IntArray:
-        """``parent`` with the root pointing at itself (safe for gathers)."""
-        out = self.parent.copy()
-        out[self.root] = self.root
-        return out
+        """``parent`` with the root (every root, for disjoint trees) pointing at itself."""
+        return np.where(self.parent >= 0, self.parent, np.arange(self.n))
 
     def pairs(self) -> tuple[IntArray, IntArray]:
         """The follower-leader pairs ``(follower, leader)``, in UAV order (``n - 1`` of them)."""

@@ -24,6 +24,7 @@ import numpy as np
 from simfc.controllers import ControllerSpec
 from simfc.controllers.base import BoolArray, FloatArray, FlockingParams, IntArray, Observation
 from simfc.trajectory import arc
+from simfc.vec import dot_rows, norm_rows
 
 
 def predict_leader(obs: Observation) -> tuple[FloatArray, FloatArray]:
@@ -32,20 +33,23 @@ def predict_leader(obs: Observation) -> tuple[FloatArray, FloatArray]:
     The speed ``|v_L0|`` and heading ``theta_0`` are the horizontal ones of the known velocity;
     the vertical velocity is kept. Returns ``(q_L, v_L)``, both ``(n, 3)``.
     """
-    if not np.any(obs.leader_age):
+    age = obs.leader_age
+    if not np.any(age):
         return obs.leader_pos, obs.leader_vel  # nothing to predict across
     v0 = obs.leader_vel
     speed = np.hypot(v0[:, 0], v0[:, 1])
     heading = np.arctan2(v0[:, 1], v0[:, 0])
-    xy, vxy = arc(obs.leader_pos[:, :2], speed, heading, obs.leader_omega, obs.leader_age)
-    q = np.column_stack([xy, obs.leader_pos[:, 2] + v0[:, 2] * obs.leader_age])
+    xy, vxy = arc(obs.leader_pos[:, :2], speed, heading, obs.leader_omega, age)
+    q = np.column_stack([xy, obs.leader_pos[:, 2] + v0[:, 2] * age])
     v = np.column_stack([vxy, v0[:, 2]])
-    return q, v
+    # a state of age 0 is used as received (speed and heading would round it)
+    fresh = (age == 0)[:, None]
+    return np.where(fresh, obs.leader_pos, q), np.where(fresh, v0, v)
 
 
 def follow_gradient(offset: FloatArray, r1: float, r2: float) -> FloatArray:
     """Gradient of eq. (4) with respect to ``q_i``, given ``offset = q_i - q_L`` ``(n, 3)``."""
-    d = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+    d = norm_rows(offset)
     dphi = np.where(d < r1, -2.0 * (r1 - d), np.where(d > r2, 2.0 * (d - r2), 0.0))
     scale = np.divide(dphi, d, out=np.zeros_like(d), where=d > 0.0)
     return offset * scale[:, None]
@@ -64,7 +68,7 @@ def threat_gradient(
         return np.zeros((n, 3))
     idx = pair_i[threat]
     off = offset[threat]
-    d = np.sqrt(np.einsum("ij,ij->i", off, off))
+    d = norm_rows(off)
     inside = d < r1
     dphi = np.where(inside, -2.0 * (r1 - d), 0.0)
     scale = np.divide(dphi, d, out=np.zeros_like(d), where=d > 0.0)
@@ -87,12 +91,12 @@ def speed_limit_alpha(
     Returns:
         ``(alpha (n,), v_L (n, 3))`` with v_L clipped.
     """
-    b2 = np.einsum("ij,ij->i", vL, vL)
+    b2 = dot_rows(vL, vL)
     over = b2 > v_max * v_max
     vL = np.where(over[:, None], vL * (v_max / np.sqrt(np.maximum(b2, 1e-300)))[:, None], vL)
     b2 = np.minimum(b2, v_max * v_max)
-    a2 = np.einsum("ij,ij->i", v2, v2)
-    ab = np.einsum("ij,ij->i", v2, vL)
+    a2 = dot_rows(v2, v2)
+    ab = dot_rows(v2, vL)
     c = b2 - v_max * v_max  # <= 0, so the discriminant is >= 0 and the larger root >= 0
     disc = np.sqrt(np.maximum(ab * ab - a2 * c, 0.0))
     root = np.divide(disc - ab, a2, out=np.ones_like(a2), where=a2 > 0.0)

@@ -16,6 +16,7 @@ from simfc.network.propagation import BAND_2G4, rss_dbm
 from simfc.network.topology import RadioTopology
 from simfc.scenario import Scenario
 from simfc.swarm import Hierarchy
+from simfc.vec import norm_rows
 
 
 class IdealNetwork:
@@ -32,7 +33,7 @@ class IdealNetwork:
             return Deliveries()
         src = tx.src[tx.rx_msg]
         dst = tx.rx_dst
-        d = np.linalg.norm(pos[src] - pos[dst], axis=1)
+        d = norm_rows(pos[src] - pos[dst])
         band = self.topology.link_band(src, dst)
         A = np.where(band == BAND_2G4, self.rss.A_2g4_dbm, self.rss.A_5g_dbm)
         rss = rss_dbm(d, A, self.rss.q)

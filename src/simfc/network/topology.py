@@ -70,6 +70,22 @@ class RadioTopology:
             backbone_channel=section.backbone_channel,
         )
 
+    @classmethod
+    def concat(
+        cls, parts: list[RadioTopology], hierarchy: Hierarchy, offsets: IntArray
+    ) -> RadioTopology:
+        """Several runs' topologies side by side (global indices, each run's own channels)."""
+        if len(parts) == 1:
+            return parts[0]
+        return cls(
+            hierarchy=hierarchy,
+            backbone=np.concatenate([p.backbone for p in parts]),
+            ap_channel=np.concatenate([p.ap_channel for p in parts]),
+            uplink_channel=np.concatenate([p.uplink_channel for p in parts]),
+            gateway=np.concatenate([p.gateway + o for p, o in zip(parts, offsets, strict=False)]),
+            backbone_channel=parts[0].backbone_channel,
+        )
+
     def link_band(self, a: IntArray, b: IntArray) -> IntArray:
         """Band of the one-hop link between ``a`` and ``b``: 2.4 GHz between two layer-1 UAVs
         (the backbone), else 5 GHz (a cluster, through or to its AP)."""

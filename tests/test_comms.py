@@ -1,0 +1,150 @@
+"""The communication side of the loop: knowledge, Algorithm 2 counts, PingAll, backends."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simfc import network
+from simfc.network.base import Deliveries, Transmissions
+from simfc.simulation import simulate
+
+
+class VoidNetwork:
+    """A backend that loses everything (a test double)."""
+
+    def __init__(self, *args: object) -> None:
+        self.offered = 0
+
+    def step(self, t: float, dt: float, pos: np.ndarray, tx: Transmissions) -> Deliveries:
+        self.offered += len(tx.rx_msg)
+        return Deliveries()
+
+    def stats(self) -> dict[str, int]:
+        return {"routing_packets": 0, "offered": self.offered}
+
+    def close(self) -> None:
+        return None
+
+
+network.register("void", VoidNetwork)
+
+
+def traj(result) -> np.ndarray:  # type: ignore[no-untyped-def]
+    c = result.trajectory
+    return np.column_stack([c["x"], c["y"], c["z"], c["vx"], c["vy"], c["vz"]])
+
+
+def test_ideal_sensing_is_untouched_by_the_network(make_scenario) -> None:  # type: ignore[no-untyped-def]
+    """Ideal sensing is the core loop: the network and PingAll must not change its flight."""
+    base = (
+        'sensing.mode="ideal"',
+        "wind.mean_mps=2",
+        "wind.gust_sigma_mps=0.5",
+        "metrics.record_interval_s=0.1",
+    )
+    a = simulate(make_scenario(*base, "network.backend=ideal"))
+    b = simulate(make_scenario(*base, "network.backend=void", "pingall.enabled=false"))
+    assert np.array_equal(traj(a), traj(b))
+    assert a.metrics["NTAD"] == b.metrics["NTAD"]
+
+
+def test_realistic_sensing_with_perfect_inputs_approaches_ideal(make_scenario) -> None:  # type: ignore[no-untyped-def]
+    """No GNSS error, no shadowing, a status every control period: knowledge ~ truth."""
+    common = (
+        "wind.mean_mps=2",
+        "wind.gust_sigma_mps=0.5",
+        "network.backend=ideal",
+        "metrics.record_interval_s=0.1",
+    )
+    ideal = simulate(make_scenario(*common, 'sensing.mode="ideal"'))
+    perfect = simulate(
+        make_scenario(
+            *common,
+            "sensing.gnss.bias_sigma_m=0",
+            "sensing.gnss.noise_sigma_m=0",
+            "sensing.gnss.update_s=0.1",
+            "sensing.rss.shadowing_sigma_db=0",
+            "sensing.rss.ewma_weight=1",
+            "timing.T21_s=0.1",
+            "timing.T22_s=0.1",
+            "sensing.rss_fusion_m=0.001",
+        )
+    )
+    stale = simulate(make_scenario(*common, "timing.T21_s=5", "timing.T22_s=8"))
+    err_perfect = np.abs(traj(ideal)[:, :2] - traj(perfect)[:, :2]).max()
+    err_stale = np.abs(traj(ideal)[:, :2] - traj(stale)[:, :2]).max()
+    assert err_perfect < 0.5  # one control period of delay, nothing else
+    assert err_stale > 2 * err_perfect
+
+
+def test_acm_counts_the_protocol_messages(make_scenario) -> None:  # type: ignore[no-untyped-def]
+    m = simulate(make_scenario("network.backend=ideal", "pingall.enabled=false")).metrics
+    msgs = m["messages"]
+    total = sum(msgs.get(k, {}).get("messages", 0) for k in ("status", "location", "beacon"))
+    assert m["control_messages"] == total
+    assert m["ACM"] == pytest.approx(total / m["duration"], rel=0.02)
+    # steady cruise, no wind: each of the 2 leaders (the root, L12) sends duration/T22 statuses
+    assert m["status_broadcasts"] == 2 * 2  # 10 s / 5 s
+    # every follower beacons every beacon_s: 5 followers (L12, 4 F's) x 10 s / 1 s, +-1 each
+    assert 45 <= msgs["beacon"]["messages"] <= 50
+    assert "NLP" not in m
+
+
+def test_pingall_counts_with_ideal_and_void_networks(make_scenario) -> None:  # type: ignore[no-untyped-def]
+    ok = simulate(make_scenario("network.backend=ideal", "pingall.interval_s=1")).metrics
+    n = ok["n_uavs"]
+    # 10 s, pings judged up to end - timeout: each UAV does 9 or 10 rounds of n - 1 pings
+    assert n * (n - 1) * 8 <= ok["pings_sent"] <= n * (n - 1) * 10
+    assert ok["NLP"] == 0 and ok["pings_ok"] == ok["pings_sent"]
+    lost = simulate(make_scenario("network.backend=void", "pingall.interval_s=1")).metrics
+    assert lost["NLP"] == lost["pings_sent"] > 0
+    assert lost["network"]["offered"] > 0
+
+
+def test_silent_leader_means_hold(make_scenario) -> None:  # type: ignore[no-untyped-def]
+    """With every message lost, followers fall back to hold once the leader times out."""
+    m = simulate(
+        make_scenario("network.backend=void", "sensing.leader_timeout_s=2", "pingall.enabled=false")
+    ).metrics
+    assert m["holding_uav_steps"] > 0
+    assert m["leader_age_max_s"] >= 2.0
+
+
+def test_longer_leader_periods_mean_staler_knowledge_and_more_adjustment(make_scenario) -> None:  # type: ignore[no-untyped-def]
+    """Table 3's mechanism (b), with a perfect network to isolate it."""
+    ntad = {}
+    age = {}
+    for T21, T22 in ((1.0, 1.0), (5.0, 8.0)):
+        runs = [
+            simulate(
+                make_scenario(
+                    f"timing.T21_s={T21}",
+                    f"timing.T22_s={T22}",
+                    "network.backend=ideal",
+                    "pingall.enabled=false",
+                    "wind.mean_mps=2",
+                    "wind.gust_sigma_mps=0.5",
+                    f"scenario.seed={seed}",
+                    "trajectory.length_m=400",
+                )
+            ).metrics
+            for seed in (1, 2, 3)
+        ]
+        ntad[T22] = np.mean([r["NTAD"] for r in runs])
+        age[T22] = np.mean([r["leader_age_mean_s"] for r in runs])
+    assert age[8.0] > 3 * age[1.0]
+    assert ntad[8.0] > ntad[1.0]
+
+
+@pytest.mark.parametrize("backend", ["ideal", "channel"])
+def test_determinism_per_seed_with_every_backend(make_scenario, backend: str) -> None:  # type: ignore[no-untyped-def]
+    if backend not in network.names():
+        pytest.skip(f"{backend} not registered")
+    common = (f"network.backend={backend}", "wind.gust_sigma_mps=0.5")
+    a = simulate(make_scenario(*common, "scenario.seed=4"))
+    b = simulate(make_scenario(*common, "scenario.seed=4"))
+    c = simulate(make_scenario(*common, "scenario.seed=5"))
+    assert a.metrics == b.metrics
+    assert np.array_equal(traj(a), traj(b))
+    assert not np.array_equal(traj(a), traj(c))
