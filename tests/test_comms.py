@@ -7,7 +7,8 @@ import pytest
 
 from simfc import network
 from simfc.network.base import Deliveries, Transmissions
-from simfc.simulation import simulate
+from simfc.results import metrics_json
+from simfc.simulation import simulate, simulate_batch, simulate_many
 
 
 class VoidNetwork:
@@ -92,12 +93,12 @@ def test_acm_counts_the_protocol_messages(make_scenario) -> None:  # type: ignor
 
 
 def test_pingall_counts_with_ideal_and_void_networks(make_scenario) -> None:  # type: ignore[no-untyped-def]
-    ok = simulate(make_scenario("network.backend=ideal", "pingall.interval_s=1")).metrics
+    ok = simulate(make_scenario("network.backend=ideal", "pingall.start_s=0")).metrics
     n = ok["n_uavs"]
     # 10 s, pings judged up to end - timeout: each UAV does 9 or 10 rounds of n - 1 pings
     assert n * (n - 1) * 8 <= ok["pings_sent"] <= n * (n - 1) * 10
     assert ok["NLP"] == 0 and ok["pings_ok"] == ok["pings_sent"]
-    lost = simulate(make_scenario("network.backend=void", "pingall.interval_s=1")).metrics
+    lost = simulate(make_scenario("network.backend=void", "pingall.start_s=0")).metrics
     assert lost["NLP"] == lost["pings_sent"] > 0
     assert lost["network"]["offered"] > 0
 
@@ -145,6 +146,22 @@ def test_determinism_per_seed_with_every_backend(make_scenario, backend: str) ->
     a = simulate(make_scenario(*common, "scenario.seed=4"))
     b = simulate(make_scenario(*common, "scenario.seed=4"))
     c = simulate(make_scenario(*common, "scenario.seed=5"))
-    assert a.metrics == b.metrics
+    assert metrics_json(a.metrics) == metrics_json(b.metrics)
     assert np.array_equal(traj(a), traj(b))
     assert not np.array_equal(traj(a), traj(c))
+
+
+def test_a_run_in_a_batch_is_bit_identical_to_the_run_alone(make_scenario) -> None:  # type: ignore[no-untyped-def]
+    """Batching is an execution detail: each run's numbers are those it gives alone."""
+    runs = [make_scenario("network.backend=ideal", "wind.gust_sigma_mps=0.5",
+                          f"scenario.seed={seed}", f"timing.T22_s={T22}", "pingall.start_s=0")
+            for seed, T22 in ((1, 5.0), (2, 8.0), (3, 5.0))]
+    alone = [simulate(r) for r in runs]
+    together = simulate_batch(runs)
+    for a, b in zip(alone, together, strict=True):
+        assert metrics_json(a.metrics) == metrics_json(b.metrics)
+        assert np.array_equal(traj(a), traj(b))
+    with pytest.raises(ValueError, match="one batch"):
+        simulate_batch([runs[0], make_scenario("trajectory.length_m=200")])
+    grouped = simulate_many([runs[0], make_scenario("trajectory.length_m=200"), runs[1]])
+    assert metrics_json(grouped[2].metrics) == metrics_json(alone[1].metrics)

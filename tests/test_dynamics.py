@@ -39,8 +39,14 @@ def test_acceleration_is_limited_without_gusts(vel, cmd, dt) -> None:
     v_max = 15.0
     v0 = dynamics.clip_norm(np.array([vel]), v_max)
     _, new_vel = dynamics.step(
-        VEH, v_max, np.array([[0.0, 0.0, 100.0]]), v0, np.array([cmd]), np.array([100.0]),
-        np.zeros((1, 2)), dt,
+        VEH,
+        v_max,
+        np.array([[0.0, 0.0, 100.0]]),
+        v0,
+        np.array([cmd]),
+        np.array([100.0]),
+        np.zeros((1, 2)),
+        dt,
     )
     assert np.linalg.norm(new_vel[0] - v0[0]) <= VEH.a_max_mps2 * dt * (1 + 1e-9)
 
@@ -81,8 +87,14 @@ def test_altitude_hold_climbs_to_the_layer_and_stays() -> None:
 def test_a_gust_enters_the_ground_velocity_at_once() -> None:
     vel = np.array([[10.0, 0.0, 0.0]])
     _, new_vel = dynamics.step(
-        VEH, 15.0, np.array([[0.0, 0.0, 100.0]]), vel, vel.copy(), np.array([100.0]),
-        np.array([[0.0, 1.5]]), DT,
+        VEH,
+        15.0,
+        np.array([[0.0, 0.0, 100.0]]),
+        vel,
+        vel.copy(),
+        np.array([100.0]),
+        np.array([[0.0, 1.5]]),
+        DT,
     )
     np.testing.assert_allclose(new_vel[0], [10.0, 1.5, 0.0])
 
@@ -117,14 +129,24 @@ def test_turn_rate_converges_to_a_steady_turn() -> None:
     omega_true = 0.25
     speed = 10.0
     heading = 0.3
+    smoothing = 1.0
     omega = np.zeros(1)
     vel = np.array([[speed * math.cos(heading), speed * math.sin(heading), 0.0]])
-    for _ in range(150):  # 15 s, 15 smoothing times
+    for k in range(150):  # 15 s, 15 smoothing times
         heading += omega_true * DT
         new = np.array([[speed * math.cos(heading), speed * math.sin(heading), 0.0]])
-        omega = dynamics.turn_rate(vel, new, omega, DT)
+        before = omega.copy()
+        omega = dynamics.turn_rate(vel, new, omega, DT, smoothing_s=smoothing)
+        if k == 0:  # one EWMA step: (1 - w) omega + w raw, w = dt / smoothing
+            w = DT / smoothing
+            assert math.isclose(float(omega[0]), (1 - w) * before[0] + w * omega_true, rel_tol=1e-9)
         vel = new
     assert math.isclose(float(omega[0]), omega_true, rel_tol=1e-6)
+    # turning right (clockwise) is a negative rate
+    right = dynamics.turn_rate(
+        np.array([[10.0, 0.0, 0.0]]), np.array([[10.0, -1.0, 0.0]]), np.zeros(1), DT, 0.1
+    )
+    assert math.isclose(float(right[0]), math.atan2(-1.0, 10.0) / DT, rel_tol=1e-12)
     # a UAV that barely moves reports no turn
     still = dynamics.turn_rate(
         np.array([[0.01, 0.0, 0.0]]), np.array([[0.0, 0.01, 0.0]]), np.zeros(1), DT

@@ -12,7 +12,10 @@ from simfc.rng import stream
 from simfc.scenario import WindSection
 
 
-@pytest.mark.parametrize(("deg", "want"), [(0.0, (3.0, 0.0)), (90.0, (0.0, 3.0)), (225.0, (-2.1213203435596424, -2.1213203435596424))])
+@pytest.mark.parametrize(
+    ("deg", "want"),
+    [(0.0, (3.0, 0.0)), (90.0, (0.0, 3.0)), (225.0, (-2.1213203435596424, -2.1213203435596424))],
+)
 def test_mean_wind_blows_toward_its_direction(deg: float, want: tuple[float, float]) -> None:
     w = environment.mean_wind(WindSection(mean_mps=3.0, direction_deg=deg))
     np.testing.assert_allclose(w, want, atol=1e-12)
@@ -45,8 +48,12 @@ def test_no_gust_sigma_means_no_gusts() -> None:
 
 def test_gusts_are_reproducible_from_the_seed() -> None:
     sec = WindSection()
-    a = environment.step_gusts(sec, environment.initial_gusts(sec, 4, stream(3, "wind")), 0.1, stream(3, "wind"))
-    b = environment.step_gusts(sec, environment.initial_gusts(sec, 4, stream(3, "wind")), 0.1, stream(3, "wind"))
+    a = environment.step_gusts(
+        sec, environment.initial_gusts(sec, 4, stream(3, "wind")), 0.1, stream(3, "wind")
+    )
+    b = environment.step_gusts(
+        sec, environment.initial_gusts(sec, 4, stream(3, "wind")), 0.1, stream(3, "wind")
+    )
     c = environment.initial_gusts(sec, 4, stream(4, "wind"))
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(environment.initial_gusts(sec, 4, stream(3, "wind")), c)

@@ -31,7 +31,9 @@ def test_build_lists_exactly_the_pairs_within_cutoff_plus_skin() -> None:
 
 
 @given(seed=st.integers(0, 2**32 - 1), frac=st.floats(0.0, 1.0))
-def test_list_stays_exact_while_nobody_moved_more_than_half_the_skin(seed: int, frac: float) -> None:
+def test_list_stays_exact_while_nobody_moved_more_than_half_the_skin(
+    seed: int, frac: float
+) -> None:
     rng = np.random.default_rng(seed)
     pos = rng.uniform(0, 30, (150, 3))
     nl = NeighborList.build(pos, pos[0], CUTOFF, SKIN)
@@ -56,6 +58,16 @@ def test_list_is_rebuilt_when_someone_moved_too_far() -> None:
     nl2 = nl.update(new, new[0])
     assert nl2 is not nl and nl2.builds == 2
     assert set(zip(nl2.i.tolist(), nl2.j.tolist(), strict=True)) == {(1, 2)}
+
+
+def test_rebuild_threshold_is_half_the_skin() -> None:
+    rng = np.random.default_rng(2)
+    pos = rng.uniform(0, 30, (50, 3))
+    nl = NeighborList.build(pos, pos[0], CUTOFF, SKIN)
+    for frac, rebuilt in ((0.49, False), (0.51, True)):
+        new = pos.copy()
+        new[7] += [frac * SKIN, 0.0, 0.0]
+        assert (nl.update(new, new[0]) is not nl) == rebuilt
 
 
 def test_pair_offsets_and_directed_pairs() -> None:

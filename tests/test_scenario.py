@@ -77,8 +77,15 @@ def test_overrides_set_values_and_forms(tiny_raw: dict[str, Any]) -> None:
     before = copy.deepcopy(tiny_raw)
     raw = sc.apply_overrides(
         tiny_raw,
-        ["timing.T0_s=0.2", "flocking.r2_m=80", "swarm.size=25", "swarm.backbone=5",
-         "scenario.name=renamed", "trajectory.start_m=[1.0, 2.0]", "wind.mean_mps = 3.5"],
+        [
+            "timing.T0_s=0.2",
+            "flocking.r2_m=80",
+            "swarm.size=25",
+            "swarm.backbone=5",
+            "scenario.name=renamed",
+            "trajectory.start_m=[1.0, 2.0]",
+            "wind.mean_mps = 3.5",
+        ],
     )
     assert tiny_raw == before  # the input is not modified
     s = sc.validate(raw)
@@ -95,8 +102,15 @@ def test_overrides_set_values_and_forms(tiny_raw: dict[str, Any]) -> None:
 
 @pytest.mark.parametrize(
     "override",
-    ["flocking.nope=1", "nope.r1_m=1", "flocking", "=3", "flocking=3", "flocking.r1_m.x=1",
-     "swarm.uav.0.id=A"],
+    [
+        "flocking.nope=1",
+        "nope.r1_m=1",
+        "flocking",
+        "=3",
+        "flocking=3",
+        "flocking.r1_m.x=1",
+        "swarm.uav.0.id=A",
+    ],
 )
 def test_bad_overrides_are_refused(tiny_raw: dict[str, Any], override: str) -> None:
     with pytest.raises(InputError) as exc:

@@ -52,6 +52,7 @@ def windy_line() -> RunResult:
     return simulate(sc.load("line"))
 
 
+@pytest.mark.slow  # whole line and circle flights with the full default stack
 @pytest.mark.parametrize("name", ["line", "circle"])
 def test_calm_runs_keep_every_pair_within_r1_r2(calm_runs, name: str) -> None:
     r = calm_runs[name]
@@ -68,12 +69,15 @@ def test_calm_runs_keep_every_pair_within_r1_r2(calm_runs, name: str) -> None:
     assert met["collisions"] == 0 and met["collision_pairs"] == []
     assert met["min_separation"] >= r1
     _, _, xyz = positions(r)
-    closest = min(float(np.min(np.linalg.norm(x[:, None] - x[None, :], axis=2)
-                                + np.eye(len(x)) * 1e9)) for x in xyz)
+    closest = min(
+        float(np.min(np.linalg.norm(x[:, None] - x[None, :], axis=2) + np.eye(len(x)) * 1e9))
+        for x in xyz
+    )
     assert closest >= r1
     assert met["min_separation"] <= closest + 1e-9  # the recorder sees every step, not just samples
 
 
+@pytest.mark.slow  # whole line and circle flights with the full default stack
 def test_calm_line_root_flies_its_path(calm_runs) -> None:
     r = calm_runs["line"]
     t, ids, xyz = positions(r)
@@ -87,9 +91,10 @@ def test_calm_line_root_flies_its_path(calm_runs) -> None:
         np.testing.assert_allclose(xyz[:, k, 2], z[uid[0]], atol=1e-6)
 
 
+@pytest.mark.slow  # whole line and circle flights with the full default stack
 def test_calm_circle_root_flies_round_and_closes(calm_runs) -> None:
     r = calm_runs["circle"]
-    t, ids, xyz = positions(r)
+    _, ids, xyz = positions(r)
     root = ids.index("L11")
     R = 3000.0 / (2 * math.pi)
     np.testing.assert_allclose(np.hypot(xyz[:, root, 0], xyz[:, root, 1] - R), R, rtol=1e-3)
@@ -98,13 +103,34 @@ def test_calm_circle_root_flies_round_and_closes(calm_runs) -> None:
     assert r.metrics["order"]["min"] > 0.95
 
 
-def test_windy_line_every_pair_eecr_below_3_percent(windy_line) -> None:
+def test_windy_line_reports_the_eecr_claim_honestly(windy_line) -> None:
+    """The paper's EECR < 3 % claim, on the default (realistic sensing) line run.
+
+    With realistic sensing followers fly a leader state up to T22 = 5 s old, predicted by eq.
+    (9), and gusts make them drift: a few pairs land near or above 3 %. Whatever the numbers,
+    the run must say whether the claim holds, and the report line must agree.
+    """
+    from simfc.report import claim_lines
+
     pairs = windy_line.metrics["pairs"]
     assert len(pairs) == 8
     eecr = [p["EECR"] for p in pairs]
-    assert all(0.0 < e < 0.03 for e in eecr), eecr  # the paper's claim (Sec. V-A)
-    assert windy_line.metrics["claims"]["EECR_below_3pct"] is True
+    assert all(0.0 < e < 0.06 for e in eecr), eecr  # the same order as the paper's 0.6-2.2 %
+    holds = all(e < 0.03 for e in eecr)
+    assert windy_line.metrics["claims"]["EECR_below_3pct"] is holds
+    line = next(x for x in claim_lines(windy_line.metrics) if x.startswith("EECR"))
+    assert ("does not hold" in line) is (not holds)
+    assert f"{100 * max(eecr):.2f} %" in line
     assert windy_line.metrics["collisions"] == 0
+
+
+def test_windy_line_with_ideal_knowledge_every_pair_eecr_below_3_percent() -> None:
+    met = simulate(sc.load("line", ["sensing.mode=ideal"])).metrics
+    eecr = [p["EECR"] for p in met["pairs"]]
+    assert len(eecr) == 8
+    assert all(0.0 < e < 0.03 for e in eecr), eecr  # the paper's claim (Sec. V-A)
+    assert met["claims"]["EECR_below_3pct"] is True
+    assert met["collisions"] == 0
 
 
 def test_metrics_agree_with_the_recorded_trajectory(windy_line) -> None:
@@ -138,8 +164,14 @@ def test_metrics_json_has_the_documented_fields(windy_line) -> None:
         assert key in met
     assert met["n_uavs"] == 9 and met["steps"] == 1000 and met["seed"] == 1
     assert [(p["follower"], p["leader"]) for p in met["pairs"]] == [
-        ("L12", "L11"), ("L13", "L11"), ("F11", "L11"), ("F12", "L11"),
-        ("F21", "L12"), ("F22", "L12"), ("F31", "L13"), ("F32", "L13"),
+        ("L12", "L11"),
+        ("L13", "L11"),
+        ("F11", "L11"),
+        ("F12", "L11"),
+        ("F21", "L12"),
+        ("F22", "L12"),
+        ("F31", "L13"),
+        ("F32", "L13"),
     ]
     for p in met["pairs"]:
         assert {"follower", "leader", "TAD", "AAD", "MAD", "EECR"} <= set(p)
@@ -157,6 +189,9 @@ def test_threat_avoidance_separates_siblings_that_start_too_close(tiny_raw) -> N
             ]
         }
         raw["flocking"] = {**raw["flocking"], "k2": k2}
+        # ideal knowledge: this is about eq (5) in the closed loop, not about ranging at 1 m
+        # with a GNSS whose error is larger than the separation
+        raw["sensing"] = {"mode": "ideal"}
         r = simulate(sc.validate(raw))
         _, ids, xyz = positions(r)
         return r, np.linalg.norm(xyz[:, ids.index("B")] - xyz[:, ids.index("C")], axis=1)
@@ -169,6 +204,29 @@ def test_threat_avoidance_separates_siblings_that_start_too_close(tiny_raw) -> N
     # with (almost) no threat gain they stay where they started
     _, d_off = run(1e-9)
     assert d_off[-1] == pytest.approx(1.0, abs=1e-3)
+
+
+def test_outside_fraction_counts_the_time_outside_r1_r2_after_warmup(make_scenario) -> None:
+    # r2 = 30 m: the formation starts with the backbone leaders and the root's followers 40 m
+    # out, so they spend a while beyond r2 before the controller pulls them in
+    r = simulate(
+        make_scenario(
+            "flocking.r2_m=30",
+            "metrics.record_interval_s=0.1",
+            "metrics.warmup_s=2",
+            "sensing.mode=ideal",
+        )
+    )
+    t, d = pair_distances(r)  # every control period
+    after = t >= 2.0 - 1e-9
+    outside = ((d < 2.0) | (d > 30.0))[after].mean(axis=0)
+    got = [p["outside_fraction"] for p in r.metrics["pairs"]]
+    np.testing.assert_allclose(got, outside, rtol=1e-12)
+    assert max(got) > 0.1 and min(got) == 0.0
+    assert r.metrics["max_outside_fraction"] == max(got)
+    assert r.metrics["claims"]["within_r1_r2_after_warmup"] is False
+    # by the end every pair is back within [r1, r2]
+    assert np.all(d[-1] <= 30.0)
 
 
 def test_the_tiny_scenario_runs_and_keeps_its_formation(tiny) -> None:
@@ -202,21 +260,25 @@ def run_cli_subprocess(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
+@pytest.mark.slow  # five runs, three of them in fresh interpreters
 def test_same_seed_byte_identical_metrics_across_processes(tmp_path: Path) -> None:
+    # the line scenario with every default (wind, sensing, network), cut to 30 s to stay fast
+    short = ["--set", "scenario.duration_s=30"]
     outs = [tmp_path / "a", tmp_path / "b"]
     for out in outs:
-        p = run_cli_subprocess("run", "line", "--out", str(out), "--quiet")
+        p = run_cli_subprocess("run", "line", "--out", str(out), "--quiet", *short)
         assert p.returncode == 0, p.stderr
     first = (outs[0] / "metrics.json").read_bytes()
     assert first == (outs[1] / "metrics.json").read_bytes()
     # ... and in this process, through the CLI and through the library
-    assert cli.main(["run", "line", "--out", str(tmp_path / "c"), "--quiet"]) == 0
+    assert cli.main(["run", "line", "--out", str(tmp_path / "c"), "--quiet", *short]) == 0
     assert (tmp_path / "c" / "metrics.json").read_bytes() == first
-    write_run(tmp_path / "d", simulate(sc.load("line")))
+    write_run(tmp_path / "d", simulate(sc.load("line", ["scenario.duration_s=30"])))
     assert (tmp_path / "d" / "metrics.json").read_bytes() == first
     # a different seed gives different numbers
-    p = run_cli_subprocess("run", "line", "--out", str(tmp_path / "e"), "--quiet",
-                           "--set", "scenario.seed=2")
+    p = run_cli_subprocess(
+        "run", "line", "--out", str(tmp_path / "e"), "--quiet", *short, "--set", "scenario.seed=2"
+    )
     assert p.returncode == 0, p.stderr
     other = json.loads((tmp_path / "e" / "metrics.json").read_text())
     base = json.loads(first)

@@ -37,11 +37,20 @@ def test_shape_3_2_is_the_papers_swarm() -> None:
     }
     assert h.ids[h.root] == "L11"
     assert dict(zip(h.ids, h.layer.tolist(), strict=True)) == {
-        "L11": 1, "L12": 1, "L13": 1, "F11": 2, "F12": 2, "F21": 2, "F22": 2, "F31": 2, "F32": 2,
+        "L11": 1,
+        "L12": 1,
+        "L13": 1,
+        "F11": 2,
+        "F12": 2,
+        "F21": 2,
+        "F22": 2,
+        "F31": 2,
+        "F32": 2,
     }
     f, lead = h.pairs()
     assert len(f) == h.n - 1 == 8
     assert [h.ids[i] for i in f] == list(h.ids[1:])
+    assert [h.ids[i] for i in lead] == ["L11"] * 4 + ["L12"] * 2 + ["L13"] * 2
     assert h.leader_of()[h.root] == h.root
     assert h.depth == 2
 

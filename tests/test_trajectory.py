@@ -19,7 +19,9 @@ def test_line_length_duration_and_kinematics() -> None:
     assert t.duration_s == 100.0 and t.length_m == 1000.0
     s = t.sample(np.array([0.0, 50.0, 100.0]))
     direction = np.array([math.cos(heading), math.sin(heading)])
-    np.testing.assert_allclose(s.pos, [[5.0, -2.0], [5.0, -2.0] + 500 * direction, [5.0, -2.0] + 1000 * direction])
+    np.testing.assert_allclose(
+        s.pos, [[5.0, -2.0], [5.0, -2.0] + 500 * direction, [5.0, -2.0] + 1000 * direction]
+    )
     np.testing.assert_allclose(s.vel, np.tile(10.0 * direction, (3, 1)))
     assert np.all(s.omega == 0.0)
     # the distance between the ends is the length

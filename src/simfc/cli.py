@@ -47,6 +47,28 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("scenarios", help="list the built-in scenarios")
     show = sub.add_parser("show", help="print a built-in scenario as TOML")
     show.add_argument("name")
+    from simfc.experiments.cli_sweep import add_sweep_command
+    from simfc.plots import add_plot_commands
+
+    add_sweep_command(sub)
+    add_plot_commands(sub)
+    rp = sub.add_parser("reproduce", help="regenerate the paper's tables and figures")
+    rp.add_argument(
+        "part", nargs="?", default="all", help="table2 | table3 | table4 | figures | all (default)"
+    )
+    rp.add_argument("--seeds", type=int, default=10, help="seeds per experiment (default 10)")
+    rp.add_argument("--out", type=Path, default=Path("reproduction"), help="output folder")
+    rp.add_argument(
+        "--controllers",
+        default="simfc,apf-lf",
+        help="Table 4's methods, comma-separated (default simfc,apf-lf)",
+    )
+    rp.add_argument("--backend", default=None, help="network backend (default: the scenario's)")
+    rp.add_argument("--workers", type=int, default=None, help="local processes (default: cores)")
+    rp.add_argument(
+        "--dask", default=None, metavar="tcp://HOST:PORT", help="run on a Dask scheduler"
+    )
+    rp.add_argument("--quiet", action="store_true")
     return parser
 
 
@@ -112,7 +134,25 @@ def cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from simfc.experiments.reproduce import reproduce
+
+    reproduce(
+        args.part,
+        seeds=args.seeds,
+        out=args.out,
+        controllers=[c.strip() for c in args.controllers.split(",") if c.strip()],
+        backend=args.backend,
+        workers=args.workers,
+        dask_address=args.dask,
+        progress=not args.quiet,
+        echo=not args.quiet,
+    )
+    return 0
+
+
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "reproduce": cmd_reproduce,
     "run": cmd_run,
     "scenarios": cmd_scenarios,
     "show": cmd_show,
@@ -123,7 +163,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``simfc`` console script."""
     try:
         args = build_parser().parse_args(argv)
-        return COMMANDS[args.command](args)
+        handler = COMMANDS.get(args.command) or args.func
+        return int(handler(args))
     except InputError as exc:
         print(f"simfc: error: {exc}", file=sys.stderr)
         return EXIT_INPUT

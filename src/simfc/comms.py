@@ -201,6 +201,27 @@ class Comms:
             sel = kind == k
             self._count(self.delivered, k, dl.dst[sel])
             self.delays[k].append((self.rep[dl.dst[sel]], dl.t_arrive[sel] - sent_t[sel]))
+        if not self.ideal:  # ideal sensing knows the truth: no knowledge to keep
+            self._learn(t, own_est, dl, kind, src, sent_t)
+        if self.ping is not None:
+            req = kind == int(MsgKind.PING_REQUEST)
+            if np.any(req):
+                self.ping.requests_arrived(dl.msg_id[req], dl.dst[req], src[req], dl.t_arrive[req])
+            rep = kind == int(MsgKind.PING_REPLY)
+            if np.any(rep):
+                ref = self.store.lookup(dl.msg_id[rep], "ref").astype(np.int64)
+                self.ping.replies_arrived(ref, dl.t_arrive[rep])
+
+    def _learn(
+        self,
+        t: float,
+        own_est: FloatArray,
+        dl: Deliveries,
+        kind: IntArray,
+        src: IntArray,
+        sent_t: FloatArray,
+    ) -> None:
+        """Knowledge from the period's deliveries: RSS of every last-hop sender, states."""
         band = self.topo.link_band(dl.hop_src, dl.dst)
         self.kn = sensing.update_rss(
             self.kn,
@@ -240,14 +261,6 @@ class Comms:
                 self.kn = sensing.update_neighbors(
                     self.kn, d_[nb], s_[nb], pos[nb], vel[nb], st[nb], b[nb]
                 )
-        if self.ping is not None:
-            req = kind == int(MsgKind.PING_REQUEST)
-            if np.any(req):
-                self.ping.requests_arrived(dl.msg_id[req], dl.dst[req], src[req], dl.t_arrive[req])
-            rep = kind == int(MsgKind.PING_REPLY)
-            if np.any(rep):
-                ref = self.store.lookup(dl.msg_id[rep], "ref").astype(np.int64)
-                self.ping.replies_arrived(ref, dl.t_arrive[rep])
 
     def _own_estimate(self, t: float, state: SwarmState) -> FloatArray:
         if self.ideal:

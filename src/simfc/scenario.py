@@ -258,8 +258,8 @@ class ProtocolSection(_Model):
     omega_threshold_radps: PositiveFloat = 0.0524  # a standard-rate turn, 3 deg/s
     speed_threshold_mps: PositiveFloat = 1.0
     beacon_s: NonNegFloat = 1.0
-    status_bytes: Annotated[int, Field(ge=1)] = 64
-    location_bytes: Annotated[int, Field(ge=1)] = 48
+    status_bytes: Annotated[int, Field(ge=1)] = 57
+    location_bytes: Annotated[int, Field(ge=1)] = 55
     ping_bytes: Annotated[int, Field(ge=1)] = 64
 
 
@@ -313,14 +313,15 @@ class PingAllSection(_Model):
 
     A ping is lost when the request or the reply is lost, or the reply is not back within
     ``timeout_s``. ``enabled = false`` turns the application off. ``peers``: every other UAV
-    (unset, the paper), or k random peers per UAV (for big swarms).
+    (unset, the paper), or k random peers per UAV (for big swarms). Pings start after
+    ``start_s`` (10 s: routing has converged, as in any measurement after a warm-up).
     """
 
     enabled: bool = True
     peers: Annotated[int, Field(ge=1)] | None = None
     interval_s: PositiveFloat = 1.0
     timeout_s: PositiveFloat = 1.0
-    start_s: NonNegFloat = 0.0
+    start_s: NonNegFloat = 10.0
 
 
 class MetricsSection(_Model):

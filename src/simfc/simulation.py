@@ -230,7 +230,7 @@ def simulate_batch(
         energy=np.zeros(int(off[-1])),
         distance=np.zeros(int(off[-1])),
     )
-    cutoff = max(2.0 * p.r1, 1.5 * spec.neighbor_radius(p))
+    cutoff = max(2.0 * p.r1, spec.neighbor_radius(p))
     skin = max(2.0 * p.r1, 0.25 * cutoff)
     nl = NeighborList.build(state.pos, state.pos[root_of], cutoff, skin, group=replica)
     rec = Recorder(hs, p.r1, p.r2, T0, sc0.metrics)

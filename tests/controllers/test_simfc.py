@@ -164,9 +164,7 @@ def test_threat_gradient_matches_numerical_gradient_of_eq5_with_d_ij() -> None:
     pair_i.append(0)
     offsets.append(q[0] - far)
     threat.append(False)
-    got = threat_gradient(
-        n, np.array(pair_i), np.array(offsets), np.array(threat), R1
-    )
+    got = threat_gradient(n, np.array(pair_i), np.array(offsets), np.array(threat), R1)
     for i in range(n):
         js = q_j.get(i, [])
         want = numerical_gradient(lambda x, js=js: sum(phi_threat(x, p, R1) for p in js), q[i])
@@ -179,9 +177,7 @@ def test_threat_gradient_uses_d_ij_not_the_leader_distance() -> None:
     # eq (5) as printed, (r1 - d_iL)^2, would not depend on the neighbour at all; the text's
     # d_ij does: moving the neighbour changes the gradient, and its size is 2 (r1 - d_ij)
     for d_ij in (0.5, 1.0, 1.5):
-        g = threat_gradient(
-            1, np.array([0]), np.array([[d_ij, 0.0, 0.0]]), np.array([True]), R1
-        )
+        g = threat_gradient(1, np.array([0]), np.array([[d_ij, 0.0, 0.0]]), np.array([True]), R1)
         np.testing.assert_allclose(g[0], [-2.0 * (R1 - d_ij), 0.0, 0.0])
 
 
@@ -292,7 +288,9 @@ def test_control_matches_eqs_6_to_8_computed_independently() -> None:
     rng = np.random.default_rng(3)
     n = 30
     q_L = rng.uniform(-100, 100, (n, 3))
-    dist = np.concatenate([rng.uniform(0.2, 1.8, 10), rng.uniform(3, 60, 10), rng.uniform(75, 150, 10)])
+    dist = np.concatenate(
+        [rng.uniform(0.2, 1.8, 10), rng.uniform(3, 60, 10), rng.uniform(75, 150, 10)]
+    )
     q = q_L + random_offsets(rng, dist)
     v_L = np.column_stack([rng.uniform(-14, 14, (n, 2)), rng.uniform(-1, 1, n)])
     # every third row has a threat neighbour at d_ij < r1
@@ -341,9 +339,7 @@ def test_follower_in_the_annulus_without_threats_gets_exactly_v_L_horizontal() -
 
 def test_rows_without_leader_knowledge_hold() -> None:
     q = np.array([[100.0, 0, 0], [100.0, 0, 0]])
-    obs = observation(
-        q, np.zeros((2, 3)), np.full((2, 3), 5.0), has_leader=np.array([False, True])
-    )
+    obs = observation(q, np.zeros((2, 3)), np.full((2, 3), 5.0), has_leader=np.array([False, True]))
     out = control(obs, PARAMS)
     assert np.all(out[0] == 0.0)
     assert np.linalg.norm(out[1]) > 0.0
@@ -424,7 +420,12 @@ def test_trajectory_arc_matches_numerical_integration() -> None:
     rng = np.random.default_rng(5)
     for _ in range(5):
         p0 = rng.uniform(-10, 10, 2)
-        s, h, w, tau = rng.uniform(1, 15), rng.uniform(-3, 3), rng.uniform(-1, 1), rng.uniform(0, 10)
+        s, h, w, tau = (
+            rng.uniform(1, 15),
+            rng.uniform(-3, 3),
+            rng.uniform(-1, 1),
+            rng.uniform(0, 10),
+        )
         pos, vel = arc(p0[None, :], np.array([s]), np.array([h]), np.array([w]), np.array([tau]))
         q_ref, v_ref = integrate(
             [p0[0], p0[1], 0.0], [s * math.cos(h), s * math.sin(h), 0.0], w, tau

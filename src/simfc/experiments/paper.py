@@ -1,0 +1,330 @@
+"""The paper's experiments (Sec. V-A): which runs make Tables 2-4, and how they are summarised.
+
+- Table 2: the line and the round trajectory with the defaults (Table 1; (T21, T22) = (3 s,
+  5 s), since Table 3's row (3 s, 5 s) equals Table 2's totals), every follower-leader pair.
+- Table 3: the six (T21, T22) pairs on both trajectories: NTAD, NAAD, NLP.
+- Table 4: N = 5, 10, ..., 30 UAVs on the round trajectory for SIMFC and the reference method
+  [24] (``apf-lf``), optionally more controllers: NTAD, ACM. The paper does not say how its
+  larger swarms were organised; we keep its cluster size (about two followers per leader):
+  ``backbone = ceil(N / 3)`` leaders, the rest shared out evenly.
+
+Every cell is the mean and standard deviation over the seeds. The paper's values come from the
+package's copy of ``paper/tables``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import Any
+
+import numpy as np
+
+from simfc import scenario as sc
+from simfc.scenario import Scenario
+
+TABLE3_PERIODS = ((1.0, 1.0), (1.0, 3.0), (3.0, 3.0), (3.0, 5.0), (5.0, 5.0), (5.0, 8.0))
+TABLE4_SIZES = (5, 10, 15, 20, 25, 30)
+TRAJECTORIES = {"line": "line", "round": "circle"}
+PAPER_METHOD = {"simfc": "SIMFC", "apf-lf": "ref24"}
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of an experiment: its labels (table coordinates) and scenario."""
+
+    key: str
+    labels: dict[str, Any]
+    scenario: Scenario
+
+
+def _scenario(base: str, overrides: list[str]) -> Scenario:
+    return sc.load(base, overrides)
+
+
+def backbone_for(n: int) -> int:
+    """Backbone size for an N-UAV swarm in Table 4 (the paper's ~2 followers per leader)."""
+    return max(1, math.ceil(n / 3))
+
+
+def table3_runs(seeds: list[int], extra: list[str] | None = None) -> list[Run]:
+    """Table 3's runs (Table 2's are the (3 s, 5 s) rows among them)."""
+    out = []
+    for traj, base in TRAJECTORIES.items():
+        for T21, T22 in TABLE3_PERIODS:
+            for seed in seeds:
+                ov = [
+                    f"timing.T21_s={T21}",
+                    f"timing.T22_s={T22}",
+                    f"scenario.seed={seed}",
+                    *(extra or []),
+                ]
+                out.append(
+                    Run(
+                        key=f"t3/{traj}/{T21:g}-{T22:g}/{seed}",
+                        labels={"trajectory": traj, "T21_s": T21, "T22_s": T22, "seed": seed},
+                        scenario=_scenario(base, ov),
+                    )
+                )
+    return out
+
+
+def table4_runs(
+    seeds: list[int], controllers: list[str], extra: list[str] | None = None
+) -> list[Run]:
+    """Table 4's runs: every size and controller on the round trajectory."""
+    out = []
+    for ctrl in controllers:
+        for n in TABLE4_SIZES:
+            for seed in seeds:
+                ov = [
+                    f"swarm.size={n}",
+                    f"swarm.backbone={backbone_for(n)}",
+                    f"flocking.controller={ctrl}",
+                    f"scenario.seed={seed}",
+                    f'scenario.name="round-{n}"',
+                    *(extra or []),
+                ]
+                out.append(
+                    Run(
+                        key=f"t4/{ctrl}/{n}/{seed}",
+                        labels={"number_of_uavs": n, "method": ctrl, "seed": seed},
+                        scenario=_scenario("circle", ov),
+                    )
+                )
+    return out
+
+
+# --------------------------------------------------------------------------- paper values
+
+
+def paper_table(name: str) -> list[dict[str, str]]:
+    """Rows of one of the paper's tables (``table2_metrics_by_trajectory`` ...)."""
+    text = (resources.files("simfc") / "data" / "tables" / f"{name}.csv").read_text()
+    return list(csv.DictReader(text.splitlines()))
+
+
+def mean_std(values: list[float | None]) -> tuple[float, float]:
+    a = np.asarray([v for v in values if v is not None], dtype=np.float64)
+    if len(a) == 0:
+        return float("nan"), float("nan")
+    return float(a.mean()), float(a.std(ddof=1)) if len(a) > 1 else 0.0
+
+
+@dataclass
+class Table:
+    """A reproduced table: rows of labels, paper values and our mean/std per column."""
+
+    name: str
+    columns: list[str]
+    rows: list[dict[str, Any]] = field(default_factory=list)
+
+    def records(self) -> list[dict[str, Any]]:
+        """Flat records (for CSV and Parquet): labels, ``COL_paper``, ``COL_mean``, ``COL_std``."""
+        return self.rows
+
+
+def _cell(row: dict[str, Any], col: str, paper: float | None, values: list[float | None]) -> None:
+    m, s = mean_std(values)
+    row[f"{col}_paper"] = paper
+    row[f"{col}_mean"] = m
+    row[f"{col}_std"] = s
+    row[f"{col}_n"] = len([v for v in values if v is not None])
+
+
+def table2(results: dict[str, dict[str, Any]], runs: list[Run]) -> tuple[Table, Table]:
+    """Table 2 (pairs) and its network totals, from the (3 s, 5 s) runs of Table 3."""
+    pairs = Table("table2", ["TAD_m", "AAD_m_per_s", "MAD_m", "EECR_percent"])
+    totals = Table("table2_totals", ["NTAD_m", "NAAD_m_per_s"])
+    chosen = [
+        r
+        for r in runs
+        if r.key.startswith("t3/")
+        and r.labels["T21_s"] == 3.0
+        and r.labels["T22_s"] == 5.0
+        and r.key in results
+    ]
+    for p in paper_table("table2_metrics_by_trajectory"):
+        traj = p["trajectory"]
+        vals: dict[str, list[float | None]] = {c: [] for c in pairs.columns}
+        for r in chosen:
+            if r.labels["trajectory"] != traj:
+                continue
+            for pm in results[r.key]["pairs"]:
+                if pm["follower"] == p["follower"] and pm["leader"] == p["leader"]:
+                    vals["TAD_m"].append(pm["TAD"])
+                    vals["AAD_m_per_s"].append(pm["AAD"])
+                    vals["MAD_m"].append(pm["MAD"])
+                    vals["EECR_percent"].append(None if pm["EECR"] is None else 100.0 * pm["EECR"])
+        row: dict[str, Any] = {"follower": p["follower"], "leader": p["leader"], "trajectory": traj}
+        for c in pairs.columns:
+            _cell(row, c, float(p[c]), vals[c])
+        pairs.rows.append(row)
+    for p in paper_table("table2_network_totals"):
+        traj = p["trajectory"]
+        mine = [results[r.key] for r in chosen if r.labels["trajectory"] == traj]
+        row = {"trajectory": traj}
+        _cell(row, "NTAD_m", float(p["NTAD_m"]), [m["NTAD"] for m in mine])
+        _cell(row, "NAAD_m_per_s", float(p["NAAD_m_per_s"]), [m["NAAD"] for m in mine])
+        totals.rows.append(row)
+    return pairs, totals
+
+
+def table3(results: dict[str, dict[str, Any]], runs: list[Run]) -> Table:
+    t = Table("table3", ["NTAD_m", "NAAD_m_per_s", "NLP_packets"])
+    for p in paper_table("table3_broadcast_periods"):
+        T21, T22, traj = float(p["T21_s"]), float(p["T22_s"]), p["trajectory"]
+        mine = [
+            results[r.key]
+            for r in runs
+            if r.key.startswith("t3/")
+            and r.key in results
+            and r.labels["trajectory"] == traj
+            and r.labels["T21_s"] == T21
+            and r.labels["T22_s"] == T22
+        ]
+        row: dict[str, Any] = {"T21_s": T21, "T22_s": T22, "trajectory": traj}
+        _cell(row, "NTAD_m", float(p["NTAD_m"]), [m["NTAD"] for m in mine])
+        _cell(row, "NAAD_m_per_s", float(p["NAAD_m_per_s"]), [m["NAAD"] for m in mine])
+        _cell(row, "NLP_packets", float(p["NLP_packets"]), [m.get("NLP") for m in mine])
+        t.rows.append(row)
+    return t
+
+
+def table4(results: dict[str, dict[str, Any]], runs: list[Run], controllers: list[str]) -> Table:
+    t = Table("table4", ["NTAD_m", "ACM_pkts_per_s"])
+    paper = {
+        (int(p["number_of_uavs"]), p["method"]): p for p in paper_table("table4_methods_by_size")
+    }
+    for ctrl in controllers:
+        for n in TABLE4_SIZES:
+            mine = [
+                results[r.key]
+                for r in runs
+                if r.key.startswith("t4/")
+                and r.key in results
+                and r.labels["method"] == ctrl
+                and r.labels["number_of_uavs"] == n
+            ]
+            p = paper.get((n, PAPER_METHOD.get(ctrl, "")))
+            row: dict[str, Any] = {"number_of_uavs": n, "method": ctrl}
+            _cell(row, "NTAD_m", float(p["NTAD_m"]) if p else None, [m["NTAD"] for m in mine])
+            _cell(
+                row,
+                "ACM_pkts_per_s",
+                float(p["ACM_pkts_per_s"]) if p else None,
+                [m["ACM"] for m in mine],
+            )
+            t.rows.append(row)
+    return t
+
+
+# --------------------------------------------------------------------------- claims
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One of the paper's claims, checked against our runs."""
+
+    table: str
+    text: str
+    holds: bool
+    evidence: str
+
+
+def _spearman(x: list[float], y: list[float]) -> float:
+    rx = np.argsort(np.argsort(x)).astype(float)
+    ry = np.argsort(np.argsort(y)).astype(float)
+    if rx.std() == 0 or ry.std() == 0:
+        return float("nan")
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def claims(t2: Table | None, t3: Table | None, t4: Table | None) -> list[Claim]:
+    out: list[Claim] = []
+    if t2 is not None:
+        worst = max(t2.rows, key=lambda r: r["EECR_percent_mean"])
+        out.append(
+            Claim(
+                "table2",
+                "EECR < 3 % for every pair",
+                all(r["EECR_percent_mean"] < 3.0 for r in t2.rows),
+                f"worst pair {worst['follower']}-{worst['leader']} ({worst['trajectory']})"
+                f": {worst['EECR_percent_mean']:.2f} %",
+            )
+        )
+        worst = max(t2.rows, key=lambda r: r["AAD_m_per_s_mean"])
+        out.append(
+            Claim(
+                "table2",
+                "AAD < 0.025 m/s for every pair",
+                all(r["AAD_m_per_s_mean"] < 0.025 for r in t2.rows),
+                f"worst pair {worst['follower']}-{worst['leader']} ({worst['trajectory']})"
+                f": {worst['AAD_m_per_s_mean']:.3f} m/s",
+            )
+        )
+    if t3 is not None:
+        for traj in TRAJECTORIES:
+            rows = [r for r in t3.rows if r["trajectory"] == traj]
+            rho = _spearman(
+                [r["T22_s"] + 0.01 * r["T21_s"] for r in rows], [r["NTAD_m_mean"] for r in rows]
+            )
+            out.append(
+                Claim(
+                    "table3",
+                    f"NTAD rises with T22 ({traj})",
+                    rho > 0.5,
+                    f"Spearman rank correlation of NTAD with (T22, T21): {rho:.2f}",
+                )
+            )
+            best = min(rows, key=lambda r: r["NLP_packets_mean"])
+            near = (best["T21_s"], best["T22_s"]) in ((3.0, 5.0), (3.0, 3.0), (5.0, 5.0))
+            out.append(
+                Claim(
+                    "table3",
+                    f"NLP lowest near (3 s, 5 s) ({traj})",
+                    near,
+                    f"lowest NLP {best['NLP_packets_mean']:.1f} at "
+                    f"({best['T21_s']:g} s, {best['T22_s']:g} s)",
+                )
+            )
+    if t4 is not None:
+        methods = sorted({r["method"] for r in t4.rows})
+        for meth in methods:
+            rows = sorted(
+                (r for r in t4.rows if r["method"] == meth), key=lambda r: r["number_of_uavs"]
+            )
+            n = [r["number_of_uavs"] for r in rows]
+            for col, label in (("NTAD_m", "NTAD"), ("ACM_pkts_per_s", "ACM")):
+                rho = _spearman(n, [r[f"{col}_mean"] for r in rows])
+                out.append(
+                    Claim(
+                        "table4",
+                        f"{label} grows with N ({meth})",
+                        rho > 0.8,
+                        f"Spearman rank correlation with N: {rho:.2f}",
+                    )
+                )
+        if {"simfc", "apf-lf"} <= set(methods):
+            for col, label in (("NTAD_m", "NTAD"), ("ACM_pkts_per_s", "ACM")):
+                s = {
+                    r["number_of_uavs"]: r[f"{col}_mean"] for r in t4.rows if r["method"] == "simfc"
+                }
+                a = {
+                    r["number_of_uavs"]: r[f"{col}_mean"]
+                    for r in t4.rows
+                    if r["method"] == "apf-lf"
+                }
+                fewer = sum(s[k] < a[k] for k in s)
+                out.append(
+                    Claim(
+                        "table4",
+                        f"SIMFC needs less {label} than [24] (the text)",
+                        fewer == len(s),
+                        f"SIMFC below [24] at {fewer} of {len(s)} "
+                        "sizes (the paper's own table shows the opposite)",
+                    )
+                )
+    return out

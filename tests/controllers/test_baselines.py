@@ -1,0 +1,368 @@
+"""The baseline controllers (APF leader-follower, boids, Olfati-Saber) against their equations.
+
+Each law is checked as a pure function on hand-built observations, then as a flock through
+:func:`simfc.simulate` on the line scenario with ideal sensing and network.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from simfc import controllers
+from simfc.controllers import apf_lf, boids, olfati_saber
+from simfc.controllers.base import FlockingParams, Observation
+
+BASELINES = ("apf-lf", "boids", "olfati-saber")
+P = FlockingParams(r1=2.0, r2=70.0, k1=0.5, k2=0.5, v_max=15.0)
+
+
+def make_obs(
+    pos: list[list[float]] | np.ndarray,
+    vel: list[list[float]] | np.ndarray | None = None,
+    leader: list[int] | None = None,
+    pairs: list[tuple[int, int]] | None = None,
+) -> Observation:
+    """An ideal observation of UAVs at ``pos``; ``leader[i]`` is i's leader (-1: none).
+
+    ``pairs`` lists directed neighbour pairs ``(i, j)``; by default every ordered pair.
+    """
+    q = np.asarray(pos, dtype=np.float64)
+    n = len(q)
+    v = np.zeros((n, 3)) if vel is None else np.asarray(vel, dtype=np.float64)
+    lead = np.asarray(leader if leader is not None else [-1] + [0] * (n - 1))
+    has = lead >= 0
+    li = np.where(has, lead, np.arange(n))
+    if pairs is None:
+        pairs = [(i, j) for i in range(n) for j in range(n) if i != j]
+    pi = np.asarray([a for a, _ in pairs], dtype=np.int64)
+    pj = np.asarray([b for _, b in pairs], dtype=np.int64)
+    off = q[pi] - q[pj] if len(pairs) else np.zeros((0, 3))
+    return Observation(
+        pos=q,
+        vel=v,
+        has_leader=has,
+        leader_pos=q[li],
+        leader_vel=v[li],
+        leader_omega=np.zeros(n),
+        leader_age=np.zeros(n),
+        pair_i=pi,
+        pair_offset=off,
+        pair_vel=v[pj] if len(pairs) else np.zeros((0, 3)),
+        pair_threat=np.einsum("ij,ij->i", off, off) < P.r1**2,
+    )
+
+
+# --------------------------------------------------------------------------- registry
+
+
+@pytest.mark.parametrize("name", BASELINES)
+def test_registered_with_all_neighbours_and_broadcast(name: str) -> None:
+    spec = controllers.spec(name)
+    assert name in controllers.names()
+    assert spec.neighbors == "all"
+    assert spec.messaging == "broadcast"
+    assert P.r1 < spec.neighbor_radius(P) <= P.r2
+
+
+def test_neighbour_radii() -> None:
+    assert controllers.spec("apf-lf").neighbor_radius(P) == P.r2
+    assert controllers.spec("boids").neighbor_radius(P) == pytest.approx(2 * 19.0)
+    assert controllers.spec("olfati-saber").neighbor_radius(P) == pytest.approx(1.2 * 19.0)
+
+
+@pytest.mark.parametrize(
+    "distance",
+    [apf_lf.desired_distance, boids.separation_distance, olfati_saber.desired_distance],
+)
+@pytest.mark.parametrize(("r1", "r2"), [(2.0, 70.0), (10.0, 11.0), (0.5, 1000.0)])
+def test_desired_distances_inside_the_band(distance: object, r1: float, r2: float) -> None:
+    p = FlockingParams(r1=r1, r2=r2, k1=0.5, k2=0.5, v_max=15.0)
+    d = distance(p)  # type: ignore[operator]
+    assert r1 < d < r2
+
+
+# --------------------------------------------------------------------------- APF leader-follower
+
+
+def test_apf_attraction_zero_inside_desired_distance() -> None:
+    D = apf_lf.desired_distance(P)
+    off = np.array([[D - 1.0, 0.0, 0.0], [0.0, 0.5 * D, 3.0]])
+    np.testing.assert_array_equal(apf_lf.attraction(off, D, P.k1), 0.0)
+
+
+def test_apf_attraction_toward_leader_with_quadratic_gradient() -> None:
+    D = apf_lf.desired_distance(P)
+    off = np.array([[D + 10.0, 0.0, 0.0], [0.0, -(D + 4.0), 0.0]])  # q_i - q_L
+    v = apf_lf.attraction(off, D, P.k1)
+    np.testing.assert_allclose(v[0], [-2 * P.k1 * 10.0, 0.0, 0.0])
+    np.testing.assert_allclose(v[1], [0.0, 2 * P.k1 * 4.0, 0.0])
+
+
+def test_apf_repulsion_pushes_apart_within_range_only() -> None:
+    rho = apf_lf.repulsion_range(P)
+    assert P.r1 < rho < apf_lf.desired_distance(P)
+    pair_i = np.array([0, 0, 1])
+    off = np.array([[3.0, 0.0, 0.0], [0.0, -4.0, 0.0], [rho + 0.1, 0.0, 0.0]])
+    v = apf_lf.repulsion(2, pair_i, off, rho, P.k2)
+    # row 0: two close neighbours, each pushes along q_i - q_j by 2 k2 (rho - d)
+    np.testing.assert_allclose(v[0], [2 * P.k2 * (rho - 3.0), -2 * P.k2 * (rho - 4.0), 0.0])
+    np.testing.assert_array_equal(v[1], 0.0)  # beyond rho: nothing
+
+
+def test_apf_control_aligns_with_leader_in_the_comfort_zone() -> None:
+    obs = make_obs([[0, 0, 100], [15, 0, 90]], vel=[[10, 0, 0], [7, 1, 0]])
+    v = apf_lf.control(obs, P)
+    np.testing.assert_array_equal(v[0], 0.0)  # the root's row: hold (it flies its path)
+    np.testing.assert_allclose(v[1], [10.0, 0.0, 0.0])  # 15 m: between rho and D
+
+
+def test_apf_control_far_follower_is_pulled_and_clipped() -> None:
+    obs = make_obs([[0, 0, 100], [60, 0, 90]], vel=[[10, 0, 0], [10, 0, 0]])
+    v = apf_lf.control(obs, P)
+    assert np.linalg.norm(v[1]) == pytest.approx(P.v_max)
+    assert v[1, 0] < 0.0  # toward the leader, behind it
+
+
+def test_apf_control_close_follower_is_pushed_out() -> None:
+    obs = make_obs([[0, 0, 100], [5, 0, 100]], vel=[[0, 0, 0], [0, 0, 0]])
+    v = apf_lf.control(obs, P)
+    rho = apf_lf.repulsion_range(P)
+    np.testing.assert_allclose(v[1], [2 * P.k2 * (rho - 5.0), 0.0, 0.0])
+
+
+# --------------------------------------------------------------------------- boids
+
+
+def test_boids_separation_pushes_apart() -> None:
+    D = boids.separation_distance(P)
+    pair_i = np.array([0, 1])
+    off = np.array([[-5.0, 0.0, 0.0], [5.0, 0.0, 0.0]])  # 0 is 5 m west of 1
+    v = boids.separation(2, pair_i, off, D, P.k2)
+    np.testing.assert_allclose(v[0], [-P.k2 * (D - 5.0), 0.0, 0.0])
+    np.testing.assert_allclose(v[1], [P.k2 * (D - 5.0), 0.0, 0.0])
+    far = boids.separation(1, np.array([0]), np.array([[D + 1.0, 0.0, 0.0]]), D, P.k2)
+    np.testing.assert_array_equal(far, 0.0)
+
+
+def test_boids_cohesion_pulls_to_the_centroid() -> None:
+    q = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [10.0, 20.0, 0.0], [-5.0, 4.0, 0.0]])
+    pair_i = np.array([0, 0, 0])
+    off = q[0] - q[1:]
+    v = boids.cohesion(1, pair_i, off, 0.1)
+    np.testing.assert_allclose(v[0], 0.1 * (q[1:].mean(axis=0) - q[0]))
+
+
+def test_boids_alignment_matches_mean_velocity() -> None:
+    pair_i = np.array([0, 0, 2])
+    pair_vel = np.array([[10.0, 0.0, 0.0], [0.0, 4.0, 0.0], [1.0, 1.0, 0.0]])
+    vel = np.array([[1.0, 1.0, 0.0], [3.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
+    v = boids.alignment(3, pair_i, pair_vel, vel, 0.5)
+    np.testing.assert_allclose(v[0], 0.5 * (np.array([5.0, 2.0, 0.0]) - vel[0]))
+    np.testing.assert_array_equal(v[1], 0.0)  # no neighbours
+    np.testing.assert_array_equal(v[2], 0.0)  # already matched
+
+
+def test_boids_control_sums_the_rules_and_migration() -> None:
+    pos = [[0, 0, 100], [12, 0, 100], [12, 8, 100]]
+    vel = [[10, 0, 0], [9, 0, 0], [8, 1, 0]]
+    obs = make_obs(pos, vel)
+    D = boids.separation_distance(P)
+    q = np.asarray(pos, dtype=np.float64)
+    v = np.asarray(vel, dtype=np.float64)
+    expect = v[0] + boids.MIGRATION_WEIGHT * P.k1 * (q[0] - q[1])
+    others = q[[0, 2]]
+    expect = expect + boids.COHESION_GAIN * (others.mean(axis=0) - q[1])
+    for j in (0, 2):
+        d = np.linalg.norm(q[1] - q[j])
+        expect = expect + P.k2 * (D - d) * (q[1] - q[j]) / d
+    expect = expect + boids.ALIGNMENT_GAIN * (v[[0, 2]].mean(axis=0) - v[1])
+    expect[2] = 0.0
+    np.testing.assert_allclose(boids.control(obs, P)[1], expect)
+
+
+def test_boids_ignores_neighbours_beyond_its_radius() -> None:
+    R = boids.neighbor_radius(P)
+    near = make_obs([[0, 0, 100], [15, 0, 100]], vel=[[10, 0, 0], [10, 0, 0]])
+    far = make_obs(
+        [[0, 0, 100], [15, 0, 100], [15 + R + 1, 0, 100]], vel=[[10, 0, 0], [10, 0, 0], [0, 9, 0]]
+    )
+    np.testing.assert_allclose(boids.control(far, P)[1], boids.control(near, P)[1])
+
+
+# --------------------------------------------------------------------------- Olfati-Saber
+
+
+def test_sigma_norm_and_gradient_match_numerical_differentiation() -> None:
+    rng = np.random.default_rng(4)
+    z = rng.normal(scale=20.0, size=(20, 3))
+    g = olfati_saber.sigma_grad(z)
+    h = 1e-6
+    for k in range(3):
+        dz = np.zeros(3)
+        dz[k] = h
+        num = (olfati_saber.sigma_norm(z + dz) - olfati_saber.sigma_norm(z - dz)) / (2 * h)
+        np.testing.assert_allclose(g[:, k], num, rtol=1e-6, atol=1e-8)
+    x = 7.0
+    assert olfati_saber.sigma_norm(np.array([[x, 0.0, 0.0]]))[0] == pytest.approx(
+        olfati_saber.sigma_norm_scalar(x)
+    )
+    assert olfati_saber.sigma_norm(np.zeros((1, 3)))[0] == 0.0
+
+
+def test_bump_function() -> None:
+    h = olfati_saber.H_ALPHA
+    z = np.array([0.0, h / 2, h, 0.5 * (1 + h), 1.0, 1.5])
+    b = olfati_saber.bump(z)
+    np.testing.assert_allclose(b, [1.0, 1.0, 1.0, 0.5, 0.0, 0.0], atol=1e-12)
+    fine = olfati_saber.bump(np.linspace(0, 1.2, 1001))
+    assert np.all(np.diff(fine) <= 1e-12)  # non-increasing
+    assert np.max(np.abs(np.diff(fine))) < 0.01  # continuous
+
+
+@pytest.mark.parametrize(("a", "b"), [(5.0, 5.0), (1.0, 4.0), (2.0, 3.0)])
+def test_phi_alpha_zero_at_desired_distance_repulsive_below(a: float, b: float) -> None:
+    assert olfati_saber.phi(np.array([0.0]), a, b)[0] == pytest.approx(0.0, abs=1e-12)
+    d = olfati_saber.desired_distance(P)
+    r = olfati_saber.interaction_range(P)
+    assert r == pytest.approx(1.2 * d)
+    d_a, r_a = olfati_saber.sigma_norm_scalar(d), olfati_saber.sigma_norm_scalar(r)
+    at = olfati_saber.phi_alpha(np.array([d_a]), r_a, d_a, a, b)
+    assert at[0] == pytest.approx(0.0, abs=1e-12)
+    dist = np.array([0.3 * d, 0.7 * d, 0.99 * d])
+    below = olfati_saber.phi_alpha(olfati_saber.sigma_norm(dist[:, None]), r_a, d_a, a, b)
+    assert np.all(below < 0.0)
+    dist = np.array([1.01 * d, 1.1 * d, 1.19 * d])
+    above = olfati_saber.phi_alpha(olfati_saber.sigma_norm(dist[:, None]), r_a, d_a, a, b)
+    assert np.all(above > 0.0)
+    beyond = olfati_saber.phi_alpha(np.array([r_a, 1.5 * r_a]), r_a, d_a, a, b)
+    np.testing.assert_allclose(beyond, 0.0, atol=1e-12)
+
+
+def test_alpha_gradient_term_repels_below_and_attracts_above_d() -> None:
+    d = olfati_saber.desired_distance(P)
+    r = olfati_saber.interaction_range(P)
+    z = np.zeros((2, 3))
+    for x, sign in ((0.5 * d, -1.0), (1.1 * d, 1.0)):
+        off = np.array([[-x, 0.0, 0.0]])  # j is x metres east of i
+        grad, cons = olfati_saber.alpha_terms(1, np.array([0]), off, z[:1], z[:1], d, r)
+        assert np.sign(grad[0, 0]) == sign  # toward j (east) when attracted
+        np.testing.assert_allclose(grad[0, 1:], 0.0)
+        np.testing.assert_array_equal(cons, 0.0)
+
+
+def test_alpha_gradient_term_equals_the_formula() -> None:
+    d = olfati_saber.desired_distance(P)
+    r = olfati_saber.interaction_range(P)
+    q_i, q_j = np.array([0.0, 0.0, 0.0]), np.array([10.0, 6.0, 0.0])
+    p_i, p_j = np.array([1.0, 0.0, 0.0]), np.array([3.0, -1.0, 0.0])
+    grad, cons = olfati_saber.alpha_terms(
+        1, np.array([0]), (q_i - q_j)[None], p_j[None], p_i[None], d, r
+    )
+    eps = olfati_saber.EPS
+    zn = np.linalg.norm(q_j - q_i)
+    zs = (math.sqrt(1 + eps * zn**2) - 1) / eps
+    d_a = (math.sqrt(1 + eps * d**2) - 1) / eps
+    r_a = (math.sqrt(1 + eps * r**2) - 1) / eps
+    n_ij = (q_j - q_i) / math.sqrt(1 + eps * zn**2)
+    rho = float(olfati_saber.bump(np.array([zs / r_a]))[0])
+    a, b = olfati_saber.A, olfati_saber.B
+    c = abs(a - b) / math.sqrt(4 * a * b)
+    s = zs - d_a + c
+    phi = 0.5 * ((a + b) * s / math.sqrt(1 + s * s) + (a - b))
+    np.testing.assert_allclose(grad[0], rho * phi * n_ij)
+    np.testing.assert_allclose(cons[0], rho * (p_j - p_i))
+
+
+def test_olfati_gamma_agent_feedback() -> None:
+    obs = make_obs([[0, 0, 100], [30, 0, 100]], vel=[[10, 0, 0], [12, 2, 0]], pairs=[])
+    u = olfati_saber.acceleration(obs, P)
+    c1, c2 = olfati_saber.C1, olfati_saber.C2
+    assert c2 == pytest.approx(2 * math.sqrt(c1))
+    np.testing.assert_allclose(u[1], [-c1 * 30 - c2 * 2, -c2 * 2, 0.0])
+
+
+def test_olfati_control_integrates_over_one_period() -> None:
+    obs = make_obs([[0, 0, 100], [25, 3, 100]], vel=[[10, 0, 0], [9, 1, 0.5]])
+    u = olfati_saber.acceleration(obs, P)
+    v = olfati_saber.control(obs, P)
+    expect = obs.vel[1] + olfati_saber.DT * u[1]
+    expect[2] = 0.0
+    np.testing.assert_allclose(v[1], expect)
+    assert olfati_saber.DT == 0.1
+
+
+# --------------------------------------------------------------------------- common properties
+
+coords = hnp.arrays(
+    np.float64, st.tuples(st.integers(2, 7), st.just(3)), elements=st.floats(-80.0, 80.0)
+)
+
+
+@pytest.mark.parametrize("name", [*BASELINES, "simfc"])
+@settings(max_examples=60, deadline=None)
+@given(pos=coords, data=st.data())
+def test_speed_never_above_v_max(name: str, pos: np.ndarray, data: st.DataObject) -> None:
+    n = len(pos)
+    vel = data.draw(
+        hnp.arrays(np.float64, (n, 3), elements=st.floats(-30.0, 30.0)), label="velocities"
+    )
+    v_max = data.draw(st.floats(0.5, 30.0), label="v_max")
+    leader = [-1] + [data.draw(st.integers(0, i - 1)) for i in range(1, n)]
+    params = FlockingParams(r1=2.0, r2=70.0, k1=0.5, k2=0.5, v_max=v_max)
+    obs = make_obs(pos, vel, leader=leader)
+    v = controllers.get(name)(obs, params)
+    assert v.shape == (n, 3)
+    assert np.all(np.isfinite(v))
+    assert np.all(np.linalg.norm(v, axis=1) <= v_max * (1 + 1e-9))
+    np.testing.assert_array_equal(v[:, 2], 0.0)
+    np.testing.assert_array_equal(v[0], 0.0)  # the root's row holds
+
+
+@pytest.mark.parametrize("name", BASELINES)
+def test_no_pairs_and_coincident_neighbours_are_safe(name: str) -> None:
+    control = controllers.get(name)
+    lone = make_obs([[0, 0, 100], [10, 0, 100]], vel=[[5, 0, 0], [5, 0, 0]], pairs=[])
+    assert np.all(np.isfinite(control(lone, P)))
+    same = make_obs([[0, 0, 100], [10, 0, 100], [10, 0, 100]])
+    assert np.all(np.isfinite(control(same, P)))
+
+
+# --------------------------------------------------------------------------- flocks
+
+
+@pytest.mark.parametrize("name", BASELINES)
+def test_flock_stays_cohesive_on_the_line(name: str) -> None:
+    from simfc import scenario, simulate
+
+    sc = scenario.load(
+        "line",
+        [
+            f'flocking.controller="{name}"',
+            'sensing.mode="ideal"',
+            'network.backend="ideal"',
+            "scenario.duration_s=60",
+            "metrics.connectivity_interval_s=1",
+        ],
+    )
+    result = simulate(sc)
+    m = result.metrics
+    assert m["controller"] == name
+    assert m["connectivity"]["components_max"] == 1
+    assert m["max_outside_fraction"] == 0.0  # every L-F pair within [r1, r2] after warm-up
+    assert m["collisions"] == 0
+    # the same from the trajectory: every follower within r2 of its leader after warm-up
+    tr = result.trajectory
+    ids = list(dict.fromkeys(tr["id"].tolist()))
+    n = len(ids)
+    pos = np.stack([tr["x"], tr["y"], tr["z"]], axis=1).astype(np.float64).reshape(-1, n, 3)
+    t = np.asarray(tr["t"], dtype=np.float64).reshape(-1, n)[:, 0]
+    for pair in m["pairs"]:
+        f, lead = ids.index(pair["follower"]), ids.index(pair["leader"])
+        d = np.linalg.norm(pos[:, f] - pos[:, lead], axis=1)
+        assert np.all(d[t >= sc.metrics.warmup_s] <= sc.flocking.r2_m)
