@@ -153,9 +153,16 @@ def test_determinism_per_seed_with_every_backend(make_scenario, backend: str) ->
 
 def test_a_run_in_a_batch_is_bit_identical_to_the_run_alone(make_scenario) -> None:  # type: ignore[no-untyped-def]
     """Batching is an execution detail: each run's numbers are those it gives alone."""
-    runs = [make_scenario("network.backend=ideal", "wind.gust_sigma_mps=0.5",
-                          f"scenario.seed={seed}", f"timing.T22_s={T22}", "pingall.start_s=0")
-            for seed, T22 in ((1, 5.0), (2, 8.0), (3, 5.0))]
+    runs = [
+        make_scenario(
+            "network.backend=ideal",
+            "wind.gust_sigma_mps=0.5",
+            f"scenario.seed={seed}",
+            f"timing.T22_s={T22}",
+            "pingall.start_s=0",
+        )
+        for seed, T22 in ((1, 5.0), (2, 8.0), (3, 5.0))
+    ]
     alone = [simulate(r) for r in runs]
     together = simulate_batch(runs)
     for a, b in zip(alone, together, strict=True):

@@ -48,10 +48,12 @@ def build_parser() -> argparse.ArgumentParser:
     show = sub.add_parser("show", help="print a built-in scenario as TOML")
     show.add_argument("name")
     from simfc.experiments.cli_sweep import add_sweep_command
+    from simfc.field.cli import add_field_commands
     from simfc.plots import add_plot_commands
 
     add_sweep_command(sub)
     add_plot_commands(sub)
+    add_field_commands(sub)
     rp = sub.add_parser("reproduce", help="regenerate the paper's tables and figures")
     rp.add_argument(
         "part", nargs="?", default="all", help="table2 | table3 | table4 | figures | all (default)"
@@ -68,7 +70,23 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "--dask", default=None, metavar="tcp://HOST:PORT", help="run on a Dask scheduler"
     )
+    rp.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a key in every run (repeatable)",
+    )
     rp.add_argument("--quiet", action="store_true")
+    cb = sub.add_parser(
+        "compare-backends", help="run a scenario on two network backends and compare them"
+    )
+    cb.add_argument("scenario", help="a built-in scenario name or a TOML file")
+    cb.add_argument("--seeds", type=int, default=3)
+    cb.add_argument("--backends", default="channel,ns3", help="two backends (default channel,ns3)")
+    cb.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    cb.add_argument("--out", type=Path, default=None, help="also write DIR/compare.json")
     return parser
 
 
@@ -151,7 +169,21 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare_backends(args: argparse.Namespace) -> int:
+    from simfc.experiments.compare import compare_backends, print_comparison, write_comparison
+
+    pair = [b.strip() for b in args.backends.split(",") if b.strip()]
+    if len(pair) != 2:
+        raise InputError("--backends", f"expected two backends, got {args.backends!r}")
+    result = compare_backends(args.scenario, args.seeds, (pair[0], pair[1]), args.overrides)
+    print_comparison(result)
+    if args.out is not None:
+        print(f"written {write_comparison(result, args.out)}")
+    return 0
+
+
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "compare-backends": cmd_compare_backends,
     "reproduce": cmd_reproduce,
     "run": cmd_run,
     "scenarios": cmd_scenarios,
@@ -163,7 +195,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``simfc`` console script."""
     try:
         args = build_parser().parse_args(argv)
-        handler = COMMANDS.get(args.command) or args.func
+        from simfc.field.cli import FIELD_COMMANDS
+
+        handler = COMMANDS.get(args.command) or FIELD_COMMANDS.get(args.command) or args.func
         return int(handler(args))
     except InputError as exc:
         print(f"simfc: error: {exc}", file=sys.stderr)

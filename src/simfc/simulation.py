@@ -139,8 +139,14 @@ def _near_pairs(
 SHARED_SECTIONS = ("flocking", "vehicle", "metrics", "sensing", "network", "pingall", "protocol")
 
 
+# Backends that hold process-wide state (ns-3 has one simulator per process) run alone.
+UNBATCHABLE_BACKENDS = frozenset({"ns3"})
+
+
 def _batch_key(world: World) -> tuple[Any, ...]:
     sc = world.scenario
+    if sc.network.backend in UNBATCHABLE_BACKENDS:
+        return (id(world),)
     shared = tuple(getattr(sc, name).model_dump_json() for name in SHARED_SECTIONS)
     extra = (sc.wind.mean_mps, sc.wind.direction_deg, sc.timing.T0_s)
     return (world.steps, *shared, *extra)

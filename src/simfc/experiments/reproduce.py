@@ -145,8 +145,11 @@ def reproduce(
     dask_address: str | None = None,
     progress: bool = True,
     echo: bool = True,
+    overrides: list[str] | None = None,
 ) -> Reproduction:
     """Run the experiments of ``which`` over ``seeds`` seeds and write the report into ``out``.
+
+    ``overrides`` (``key=value``) apply to every run, e.g. a shorter ``scenario.duration_s``.
 
     Raises:
         InputError: for an unknown table, fewer than one seed, an unknown controller/backend.
@@ -161,7 +164,7 @@ def reproduce(
     ctrls = controllers or ["simfc", "apf-lf"]
     for name in ctrls:
         ctrl_registry.spec(name)
-    extra = []
+    extra = list(overrides or [])
     if backend is not None:
         network.check(backend)
         extra.append(f"network.backend={backend}")

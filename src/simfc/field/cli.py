@@ -1,0 +1,379 @@
+"""The field commands: ``agent``, ``vehicle-sim``, ``swarm up|down|homes``, ``metrics``.
+
+:func:`add_field_commands` adds them to the ``simfc`` command's subparsers and
+:data:`FIELD_COMMANDS` maps each name to its ``cmd_*`` function (``args -> exit status``).
+``python -m simfc.field.cli ...`` runs them with a parser of their own (``swarm up`` starts
+its processes that way). Every input check happens before any I/O: bad input is an
+:class:`~simfc.errors.InputError`, one line and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+import os
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from simfc.errors import InputError
+from simfc.field.frames import DEFAULT_REF, Reference
+
+DEFAULT_RADIO = "udp://239.255.76.67:14650"
+EXIT_INPUT = 2
+
+
+def _positive(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (x > 0 and math.isfinite(x)):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return x
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--ref",
+        default=",".join(str(x) for x in DEFAULT_REF),
+        metavar="LAT,LON,ALT",
+        help="swarm reference point (deg, deg, m MSL) of the common ENU frame "
+        "(default: ArduPilot SITL's home)",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key (repeatable)",
+    )
+
+
+def add_field_commands(subparsers: Any) -> None:
+    """Add ``agent``, ``vehicle-sim``, ``swarm`` and ``metrics`` to ``subparsers``."""
+    a = subparsers.add_parser("agent", help="fly one UAV: SIMFC over UDP, the vehicle over MAVLink")
+    a.add_argument("--scenario", required=True, help="a built-in scenario name or a TOML file")
+    a.add_argument("--id", required=True, dest="uav_id", help="this UAV's id in the scenario")
+    a.add_argument(
+        "--mavlink", required=True, help="tcp:HOST:PORT, udpin:, udpout: or serial:DEV:BAUD"
+    )
+    a.add_argument(
+        "--radio",
+        default=DEFAULT_RADIO,
+        help=f"udp://HOST:PORT[?iface=ADDR&ttl=N] (default {DEFAULT_RADIO})",
+    )
+    a.add_argument(
+        "--peers", type=Path, help="JSON peer list {id: 'host:port'} for a unicast radio"
+    )
+    a.add_argument("--key-file", type=Path, help="the swarm key (hex); else $SIMFC_SWARM_KEY")
+    a.add_argument("--log", type=Path, help="flight log (JSON lines) to append to")
+    a.add_argument("--status", type=Path, help="status file (JSON) to keep current")
+    a.add_argument(
+        "--duration",
+        type=_positive,
+        help="mission length (s of vehicle time; default: the scenario's duration)",
+    )
+    a.add_argument("--connect-timeout", type=_positive, default=10.0, help="s to reach the vehicle")
+    a.add_argument(
+        "--link-timeout", type=_positive, default=5.0, help="s without heartbeat = link lost"
+    )
+    a.add_argument("--arm-timeout", type=_positive, default=120.0, help="s to keep asking to arm")
+    a.add_argument(
+        "--start-timeout",
+        type=_positive,
+        default=60.0,
+        help="root: vehicle s to wait for the swarm",
+    )
+    a.add_argument("--on-stop", choices=("land", "loiter", "none"), default="land")
+    a.add_argument("--rss", default="auto", help="auto | model | iw:IFACE (RSS source)")
+    a.add_argument(
+        "--max-age", type=_positive, default=2.0, help="s: older radio messages are stale"
+    )
+    _common(a)
+
+    s = subparsers.add_parser("vehicle-sim", help="a simulated ArduPilot Copter speaking MAVLink 2")
+    s.add_argument("--scenario", default="prototype", help="scenario (for home, dynamics, wind)")
+    s.add_argument("--id", required=True, dest="uav_id", help="the UAV it is")
+    s.add_argument("--host", default="127.0.0.1")
+    s.add_argument("--port", type=int, required=True, help="TCP port to listen on (tcpin)")
+    s.add_argument("--speed", type=_positive, default=1.0, help="vehicle seconds per wall second")
+    s.add_argument(
+        "--ekf-settle", type=float, default=20.0, help="vehicle s before arming is accepted"
+    )
+    s.add_argument("--dt", type=_positive, default=0.05, help="physics step (vehicle s)")
+    _common(s)
+
+    w = subparsers.add_parser("swarm", help="start or stop a whole swarm")
+    wsub = w.add_subparsers(dest="swarm_command", required=True, parser_class=type(w))
+    up = wsub.add_parser("up", help="one agent (and vehicle) per UAV, a live table, a flight log")
+    up.add_argument("scenario", help="a built-in scenario name or a TOML file")
+    up.add_argument("--vehicles", choices=("sim", "external"), default="sim")
+    up.add_argument("--mavlink-base", default="tcp:127.0.0.1:5760", help="UAV i at port + 10 i")
+    up.add_argument("--radio", default=None, help="a multicast udp:// URL for every agent")
+    up.add_argument(
+        "--radio-base", default="127.0.0.1:14650", help="unicast HOST:PORT, UAV i at port + i"
+    )
+    up.add_argument("--out", type=Path, default=None, help="run folder (default runs/field-NAME)")
+    up.add_argument(
+        "--duration",
+        type=_positive,
+        help="mission length (s of vehicle time; default: the scenario's duration)",
+    )
+    up.add_argument("--speed", type=_positive, default=1.0, help="vehicle-sim speed-up")
+    up.add_argument("--ekf-settle", type=float, default=20.0, help="vehicle-sim: s before arming")
+    up.add_argument(
+        "--key-file", type=Path, help="swarm key (default: a fresh one in the run folder)"
+    )
+    up.add_argument("--timeout", type=_positive, help="wall s after which everything is stopped")
+    up.add_argument("--quiet", action="store_true", help="no live table, no summary")
+    up.add_argument(
+        "--agent-flag",
+        dest="agent_flags",
+        action="append",
+        default=[],
+        metavar="FLAG",
+        help="pass a flag to every agent, e.g. --agent-flag=--start-timeout=30",
+    )
+    _common(up)
+    down = wsub.add_parser("down", help="land and stop the swarm of a run folder")
+    down.add_argument("run_dir", type=Path, nargs="?", default=None)
+    down.add_argument("--timeout", type=_positive, default=90.0)
+    homes = wsub.add_parser("homes", help="where each ArduPilot SITL instance must start")
+    homes.add_argument("scenario")
+    _common(homes)
+
+    m = subparsers.add_parser("metrics", help="metrics.json from a field flight log")
+    m.add_argument("flight_log", type=Path, help="flight.parquet, a run folder, or an agent log")
+    m.add_argument("--out", type=Path, required=True, help="folder to write metrics.json into")
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def _scenario(spec: str, overrides: list[str]) -> Any:
+    from simfc import scenario
+    from simfc.simulation import build_world
+
+    sc = scenario.load(spec, overrides)
+    build_world(sc)
+    return sc
+
+
+def cmd_agent(args: argparse.Namespace) -> int:
+    from simfc.field.agent import AgentConfig, run_agent
+    from simfc.field.radio import RadioSpec, load_peers
+    from simfc.field.vehicle import parse_endpoint
+    from simfc.field.wire import load_key
+    from simfc.scenario import root_duration_s
+    from simfc.simulation import build_world
+
+    sc = _scenario(args.scenario, args.overrides)
+    h = build_world(sc).hierarchy
+    index = h.index(args.uav_id)
+    ref = Reference.parse(args.ref)
+    key = load_key(args.key_file)
+    radio = RadioSpec.parse(args.radio)
+    peers = load_peers(args.peers, h) if args.peers is not None else None
+    if not radio.multicast and peers is None:
+        raise InputError("--peers", "a unicast --radio needs a peer list (--peers FILE)")
+    parse_endpoint(args.mavlink)
+    if not (args.rss in ("auto", "model") or args.rss.startswith("iw:")):
+        raise InputError("--rss", f"expected auto, model or iw:IFACE, got {args.rss!r}")
+    cfg = AgentConfig(
+        scenario=sc,
+        index=index,
+        mavlink=args.mavlink,
+        radio=radio,
+        peers=peers,
+        key=key,
+        ref=ref,
+        log_path=args.log,
+        status_path=args.status,
+        duration_s=args.duration or root_duration_s(sc),
+        connect_timeout_s=args.connect_timeout,
+        link_timeout_s=args.link_timeout,
+        arm_timeout_s=args.arm_timeout,
+        start_timeout_s=args.start_timeout,
+        on_stop=args.on_stop,
+        rss=args.rss,
+        max_age_s=args.max_age,
+    )
+    if args.status is not None:
+        args.status.parent.mkdir(parents=True, exist_ok=True)
+    return run_agent(cfg)
+
+
+def cmd_vehicle_sim(args: argparse.Namespace) -> int:
+    import signal
+
+    from simfc.field.vehicle_sim import VehicleServer, VehicleSim
+    from simfc.simulation import build_world
+
+    sc = _scenario(args.scenario, args.overrides)
+    index = build_world(sc).hierarchy.index(args.uav_id)
+    ref = Reference.parse(args.ref)
+    if not 0 < args.port < 65536:
+        raise InputError("--port", f"not a TCP port: {args.port}")
+    sim = VehicleSim(sc, index, ref, speed=args.speed, ekf_settle_s=args.ekf_settle, dt_s=args.dt)
+
+    async def main() -> None:
+        server = VehicleServer(sim, args.host, args.port)
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, server.stopped.set)
+        try:
+            server.open()
+        except OSError as exc:
+            raise InputError(
+                "--port", f"cannot listen on {args.host}:{args.port} ({exc.strerror or exc})"
+            ) from None
+        print(
+            f"vehicle {args.uav_id} (home {sim.home}) on {server.endpoint}, x{args.speed:g}",
+            flush=True,
+        )
+        try:
+            await server.run()
+        finally:
+            server.close()
+
+    asyncio.run(main())
+    return 0
+
+
+def cmd_swarm(args: argparse.Namespace) -> int:
+    from simfc.field import swarm_up
+    from simfc.scenario import root_duration_s
+
+    if args.swarm_command == "down":
+        run_dir = args.run_dir or _latest_run()
+        return swarm_up.down(run_dir, args.timeout)
+    sc = _scenario(args.scenario, args.overrides)
+    ref = Reference.parse(args.ref)
+    if args.swarm_command == "homes":
+        for uid, k, home in swarm_up.sitl_homes(sc, ref):
+            print(
+                f"{uid}: sim_vehicle.py -v ArduCopter -I {k} --sysid {k + 1} "
+                f"--custom-location={home},0"
+            )
+        return 0
+    host, port = swarm_up.parse_mavlink_base(args.mavlink_base)
+    r_host, _, r_port = args.radio_base.rpartition(":")
+    if not r_host or not r_port.isdigit():
+        raise InputError("--radio-base", f"expected HOST:PORT, got {args.radio_base!r}")
+    if args.radio is not None:
+        from simfc.field.radio import RadioSpec
+
+        if not RadioSpec.parse(args.radio).multicast:
+            raise InputError(
+                "--radio", "swarm up takes a multicast group here (unicast: --radio-base)"
+            )
+    if args.key_file is not None:
+        from simfc.field.wire import load_key
+
+        load_key(args.key_file)
+    cfg = swarm_up.SwarmConfig(
+        scenario=sc,
+        vehicles=args.vehicles,
+        mavlink_host=host,
+        mavlink_port=port,
+        out=args.out or Path("runs") / f"field-{sc.scenario.name}",
+        ref=ref,
+        radio=args.radio,
+        radio_host=r_host,
+        radio_port=int(r_port),
+        duration_s=args.duration or root_duration_s(sc),
+        speed=args.speed,
+        ekf_settle_s=args.ekf_settle,
+        key_file=args.key_file.resolve() if args.key_file else None,
+        timeout_s=args.timeout,
+        live=not args.quiet and sys.stdout.isatty(),
+        agent_flags=tuple(args.agent_flags),
+    )
+    code = swarm_up.run_up(cfg)
+    if not args.quiet:
+        _print_summary(cfg.out)
+    return code
+
+
+def _latest_run() -> Path:
+    runs = sorted(Path("runs").glob("field-*/swarm.pid"), key=lambda p: p.stat().st_mtime)
+    if not runs:
+        raise InputError("run_dir", "no running swarm under runs/ (give the run folder)")
+    return runs[-1].parent
+
+
+def _print_summary(out: Path) -> None:
+    import json
+
+    from simfc import report
+
+    try:
+        metrics = json.loads((out / "metrics.json").read_text())
+    except (OSError, ValueError):
+        return
+    from rich.console import Console
+
+    console = Console()
+    console.print(report.run_table(metrics))
+    for line in report.claim_lines(metrics):
+        console.print(line, markup=False, highlight=False)
+    console.print(f"flight in {out}/ (flight.parquet, events.jsonl, metrics.json, log/)")
+
+
+def cmd_metrics(args: argparse.Namespace) -> int:
+    from simfc.field.flightlog import flight_metrics, read_flight
+    from simfc.results import metrics_json
+
+    if not args.flight_log.exists():
+        raise InputError("FLIGHT_LOG", f"{args.flight_log} does not exist")
+    metrics = flight_metrics(read_flight(args.flight_log))
+    args.out.mkdir(parents=True, exist_ok=True)
+    tmp = args.out / f".metrics.json.{os.getpid()}"
+    tmp.write_text(metrics_json(metrics))
+    os.replace(tmp, args.out / "metrics.json")
+    print(f"metrics in {args.out / 'metrics.json'}")
+    return 0
+
+
+FIELD_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "agent": cmd_agent,
+    "vehicle-sim": cmd_vehicle_sim,
+    "swarm": cmd_swarm,
+    "metrics": cmd_metrics,
+}
+
+
+# --------------------------------------------------------------------------- standalone
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise InputError("usage", message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="simfc", description="simfc field runtime")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    add_field_commands(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m simfc.field.cli``: the field commands with their own parser."""
+    try:
+        args = build_parser().parse_args(argv)
+        return FIELD_COMMANDS[args.command](args)
+    except InputError as exc:
+        print(f"simfc: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("simfc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

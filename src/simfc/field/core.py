@@ -1,0 +1,375 @@
+"""One UAV's share of the simulator's control period, without any I/O.
+
+:class:`AgentCore` is what a field agent computes each control period T0, in the order the
+simulator's :class:`~simfc.comms.Comms` and run loop use, with the same functions:
+
+1. the messages received during the previous period update the UAV's knowledge
+   (:func:`~simfc.sensing.update_rss` for every frame, then
+   :func:`~simfc.sensing.update_leader` for state from its leader and
+   :func:`~simfc.sensing.update_neighbors` for the rest; PingAll requests and replies);
+2. :func:`~simfc.sensing.realistic_observation` builds the controller's input;
+3. the registered controller (``controllers.get(name)``) gives the target velocity, for the
+   UAV's row of the Observation; the root flies :func:`~simfc.simulation.root_command`;
+4. :func:`~simfc.protocol.leader_step` and :func:`~simfc.protocol.follower_step` (one row)
+   say which messages are due: STATUS to its followers, LOCATION to each node of its threat
+   set, BEACON to its cluster, PingAll requests and replies.
+
+Knowledge is kept with ``n`` = swarm size (the simulator's layout: pair keys ``i * n + j``), of
+which only this UAV's row is ever filled; the protocol state is a single row. Who is meant to
+receive a message is the simulator's rule too (:meth:`AgentCore.intended`): a status from the
+UAV's leader, a beacon from a UAV sharing its uplink channel (and, for sibling-scoped
+controllers, its leader), a location or ping addressed to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from simfc import controllers, dynamics, protocol, sensing
+from simfc.controllers.base import Observation
+from simfc.network.base import MsgKind
+from simfc.network.topology import RadioTopology
+from simfc.pingall import PingAll
+from simfc.rng import stream
+from simfc.scenario import Scenario
+from simfc.simulation import World, build_world, root_command
+from simfc.swarm import SwarmState
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+STATE_KINDS = (MsgKind.STATUS, MsgKind.LOCATION, MsgKind.BEACON)
+
+
+@dataclass(frozen=True)
+class Received:
+    """A message as the core consumes it; times are on this UAV's clock (vehicle time, s).
+
+    Attributes:
+        kind, src: message type and sender index. pos, vel, omega: the sender's reported
+            state (ENU, common frame). t_sent: when it was sent. t_arrive: when it arrived.
+        rss_dbm: the frame's RSS sample (NaN: none). ref: ping id.
+    """
+
+    kind: MsgKind
+    src: int
+    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    vel: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    omega: float = 0.0
+    t_sent: float = 0.0
+    t_arrive: float = 0.0
+    rss_dbm: float = float("nan")
+    ref: int = 0
+
+
+@dataclass(frozen=True)
+class Outgoing:
+    """A message the protocol says is due now: ``kind`` to ``dst`` (a swarm index, or -1 for
+    every intended receiver); ``ref`` the ping id."""
+
+    kind: MsgKind
+    dst: int = -1
+    ref: int = 0
+
+
+def observation_row(obs: Observation, i: int) -> Observation:
+    """Row ``i`` of an Observation, as a one-row Observation (its pairs re-indexed to 0)."""
+    sel = obs.pair_i == i
+    r = slice(i, i + 1)
+    return Observation(
+        pos=obs.pos[r],
+        vel=obs.vel[r],
+        has_leader=obs.has_leader[r],
+        leader_pos=obs.leader_pos[r],
+        leader_vel=obs.leader_vel[r],
+        leader_omega=obs.leader_omega[r],
+        leader_age=obs.leader_age[r],
+        pair_i=np.zeros(int(sel.sum()), dtype=np.int64),
+        pair_offset=obs.pair_offset[sel],
+        pair_vel=obs.pair_vel[sel],
+        pair_threat=obs.pair_threat[sel],
+    )
+
+
+class AgentCore:
+    """Knowledge, protocol timers and PingAll of one UAV (index ``i`` in the scenario)."""
+
+    def __init__(self, scenario: Scenario, i: int, world: World | None = None) -> None:
+        sc = scenario
+        self.sc = sc
+        self.world = world or build_world(sc)
+        h = self.world.hierarchy
+        self.h, self.n, self.i = h, h.n, i
+        self.params = self.world.params
+        self.spec = controllers.spec(sc.flocking.controller)
+        self.control = self.spec.control
+        self.topo = RadioTopology.build(h, sc.network.channel)
+        self.is_root = i == h.root
+        self.leader_all = h.leader_of()
+        self.leader = int(self.leader_all[i])
+        self.has_leader_all = h.parent >= 0
+        self.children = [int(c) for c in h.children(i)]
+        self.z_ref = float(self.world.z_ref[i])
+        self.kn = sensing.Knowledge.empty(self.n)
+        self.neighbor_timeout_s = 3.0 * max(sc.timing.T1_s, sc.protocol.beacon_s)
+        self.radius = self.spec.neighbor_radius(self.params)
+        self.proto: protocol.ProtocolState | None = None
+        seed = sc.scenario.seed
+        self._rng_protocol = stream(seed, "protocol", replica=i + 1)
+        self.ping = (
+            PingAll.start(sc.pingall, self.n, stream(seed, "ping", replica=i + 1))
+            if sc.pingall.enabled and self.n > 1
+            else None
+        )
+        self._ping_id = 0
+        self.threat: list[int] = []
+        self.omega = 0.0
+        self._prev_cmd = np.zeros((1, 3))
+        self.heard_leader = False
+        self.logical = {k.name.lower(): 0 for k in MsgKind}
+
+    # ------------------------------------------------------------------ receivers
+
+    def channel_neighbor(self, j: int) -> bool:
+        """Does ``j`` share this UAV's uplink channel (and leader, for sibling controllers)?"""
+        i = self.i
+        if j == i:
+            return False
+        same = bool(self.topo.uplink_channel[i] == self.topo.uplink_channel[j])
+        if self.spec.neighbors == "siblings":
+            same &= bool(self.h.parent[i] == self.h.parent[j])
+        return same
+
+    def intended(self, kind: MsgKind, src: int, dst: int) -> bool:
+        """Would the simulator deliver this message to this UAV?"""
+        if kind == MsgKind.STATUS:
+            from_leader = self.has_leader_all[self.i] and src == self.leader
+            return from_leader or (
+                self.spec.messaging == "broadcast" and self.channel_neighbor(src)
+            )
+        if kind == MsgKind.BEACON:
+            return self.channel_neighbor(src)
+        return dst == self.i
+
+    # ------------------------------------------------------------------ one period
+
+    def _rows(self, row: FloatArray) -> FloatArray:
+        out = np.zeros((self.n, 3))
+        out[self.i] = row
+        return out
+
+    def absorb(self, t: float, own_pos: FloatArray, inbox: list[Received]) -> None:
+        """Update knowledge with the messages received since the last period (``Comms._absorb``
+        for this UAV's deliveries)."""
+        if not inbox:
+            return
+        k = len(inbox)
+        dst = np.full(k, self.i, dtype=np.int64)
+        src = np.array([m.src for m in inbox], dtype=np.int64)
+        kind = np.array([int(m.kind) for m in inbox], dtype=np.int64)
+        t_arrive = np.array([m.t_arrive for m in inbox])
+        sent_t = np.array([m.t_sent for m in inbox])
+        rss = np.array([m.rss_dbm for m in inbox])
+        band = self.topo.link_band(src, dst)
+        has_rss = np.isfinite(rss)
+        if np.any(has_rss):
+            self.kn = sensing.update_rss(
+                self.kn,
+                dst[has_rss],
+                src[has_rss],
+                rss[has_rss],
+                t_arrive[has_rss],
+                band[has_rss],
+                self.sc.sensing.rss.ewma_weight,
+            )
+        is_state = np.isin(kind, [int(x) for x in STATE_KINDS])
+        if np.any(is_state):
+            d_, s_, st = dst[is_state], src[is_state], sent_t[is_state]
+            pos = np.array([m.pos for m, s in zip(inbox, is_state, strict=True) if s])
+            vel = np.array([m.vel for m, s in zip(inbox, is_state, strict=True) if s])
+            om = np.array([m.omega for m, s in zip(inbox, is_state, strict=True) if s])
+            b = band[is_state]
+            own_est = self._rows(own_pos)
+            f = (self.leader_all[d_] == s_) & self.has_leader_all[d_]
+            if np.any(f):
+                self.heard_leader = True
+                self.kn = sensing.update_leader(
+                    self.kn,
+                    self.sc.sensing,
+                    self.sc.flocking.r2_m,
+                    d_[f],
+                    s_[f],
+                    own_est[d_[f]],
+                    pos[f],
+                    vel[f],
+                    om[f],
+                    st[f],
+                    b[f],
+                    t,
+                )
+            nb = ~f
+            if np.any(nb):
+                self.kn = sensing.update_neighbors(
+                    self.kn, d_[nb], s_[nb], pos[nb], vel[nb], st[nb], b[nb]
+                )
+        if self.ping is not None:
+            for m in inbox:
+                if m.kind == MsgKind.PING_REQUEST:
+                    self.ping.requests_arrived(
+                        np.array([m.ref]),
+                        np.array([self.i]),
+                        np.array([m.src]),
+                        np.array([m.t_arrive]),
+                    )
+                elif m.kind == MsgKind.PING_REPLY:
+                    self.ping.replies_arrived(np.array([m.ref]), np.array([m.t_arrive]))
+
+    def observe(self, t: float, own_pos: FloatArray, own_vel: FloatArray) -> Observation:
+        """The controller's input (``Comms.observe`` in realistic mode), this UAV's row only."""
+        T0 = self.sc.timing.T0_s
+        if len(self.kn.key) and t % 1.0 < T0:
+            self.kn = self.kn.forget(t, 2.0 * self.neighbor_timeout_s)
+        ki, kj = self.kn.key // self.n, self.kn.key % self.n
+        obs, pj = sensing.realistic_observation(
+            self.kn,
+            self.sc.sensing,
+            self.params.r1,
+            self.params.r2,
+            t,
+            self._rows(own_pos),
+            self._rows(own_vel),
+            self.has_leader_all,
+            self._neighbor_ok(ki, kj),
+            self.neighbor_timeout_s,
+            self.radius,
+        )
+        mine = obs.pair_i == self.i
+        self.threat = [int(j) for j in pj[mine & obs.pair_threat]]
+        return observation_row(obs, self.i)
+
+    def _neighbor_ok(self, i: IntArray, j: IntArray) -> NDArray[np.bool_]:
+        """``Comms._neighbor_ok``: pairs the controller may treat as neighbours."""
+        h = self.h
+        if self.spec.neighbors == "all":
+            return i != j
+        if self.sc.flocking.threat_scope == "layer":
+            return (h.layer[i] == h.layer[j]) & (i != j)
+        return (h.parent[i] == h.parent[j]) & self.has_leader_all[i] & (i != j)
+
+    def command(self, obs: Observation, t_mission: float | None, own_pos: FloatArray) -> FloatArray:
+        """The horizontal target velocity ``(3,)``: the controller's, or the root's trajectory
+        command (``t_mission`` the time on its path; None: hold the path's start)."""
+        if self.is_root:
+            if t_mission is None:
+                start = self.world.trajectory.sample(0.0).pos[0]
+                cmd = np.zeros(3)
+                cmd[:2] = self.sc.flocking.root_gain_per_s * (start - own_pos[:2])
+                return dynamics.clip_norm(cmd[None, :], self.params.v_max)[0]
+            state = SwarmState(
+                t=t_mission,
+                pos=self._rows(own_pos),
+                vel=np.zeros((self.n, 3)),
+                omega=np.zeros(self.n),
+                energy=np.zeros(self.n),
+                distance=np.zeros(self.n),
+            )
+            return root_command(self.world, state, t_mission)
+        return self.control(obs, self.params)[0]
+
+    def vertical(self, z: float) -> float:
+        """The altitude hold of :func:`simfc.dynamics.step` toward the layer's altitude (m/s
+        up): the autopilot flies it, so the agent sends it."""
+        v_max = self.params.v_max
+        vz = self.sc.vehicle.altitude_gain_per_s * (self.z_ref - z)
+        return float(np.clip(vz, -0.5 * v_max, 0.5 * v_max))
+
+    def update_omega(self, cmd: FloatArray) -> float:
+        """The smoothed turn rate of the velocity setpoint, as the simulator reports it."""
+        T0 = self.sc.timing.T0_s
+        new = cmd[None, :]
+        self.omega = float(dynamics.turn_rate(self._prev_cmd, new, np.array([self.omega]), T0)[0])
+        self._prev_cmd = new.copy()
+        return self.omega
+
+    # ------------------------------------------------------------------ protocol
+
+    def start_protocol(self, t0: float, speed: float) -> None:
+        """Algorithm 2's timers, from flocking start at ``t0`` (a leader broadcasts at once)."""
+        self.proto = protocol.init(
+            self.sc.timing,
+            self.sc.protocol,
+            np.array([bool(self.children)]),
+            np.array([speed]),
+            np.array([self.omega]),
+            self._rng_protocol,
+            t0,
+        )
+
+    def due(self, t: float, speed: float, ping_requests: bool = True) -> list[Outgoing]:
+        """What Algorithm 2 (once started) and PingAll say this UAV sends at ``t``.
+
+        ``ping_requests``: start PingAll rounds (replies to others' pings always go out).
+        """
+        out = self._protocol(t, speed) if self.proto is not None else []
+        out.extend(self._pings(t, ping_requests))
+        return out
+
+    def _protocol(self, t: float, speed: float) -> list[Outgoing]:
+        assert self.proto is not None
+        out: list[Outgoing] = []
+        sc = self.sc
+        sp, om = np.array([speed]), np.array([self.omega])
+        follower = bool(self.has_leader_all[self.i])
+        if self.spec.messaging == "simfc":
+            self.proto, status = protocol.leader_step(sc.timing, sc.protocol, self.proto, t, sp, om)
+            self.proto, loc, bea = protocol.follower_step(sc.timing, sc.protocol, self.proto, t)
+            if status[0] and self.children:
+                out.extend(Outgoing(MsgKind.STATUS, c) for c in self.children)
+                self.logical["status"] += 1
+            if loc[0] and follower and self.threat:
+                out.extend(Outgoing(MsgKind.LOCATION, j) for j in self.threat)
+                self.logical["location"] += len(self.threat)
+            if bea[0] and follower:
+                out.append(Outgoing(MsgKind.BEACON))
+                self.logical["beacon"] += 1
+        else:
+            self.proto, fire, _ = protocol.follower_step(sc.timing, sc.protocol, self.proto, t)
+            if fire[0]:
+                out.append(Outgoing(MsgKind.STATUS))
+                self.logical["status"] += 1
+        return out
+
+    def _pings(self, t: float, requests: bool) -> list[Outgoing]:
+        if self.ping is None:
+            return []
+        out: list[Outgoing] = []
+        req_id, _, to, _ = self.ping.replies_due()
+        for r, j in zip(req_id.tolist(), to.tolist(), strict=True):
+            out.append(Outgoing(MsgKind.PING_REPLY, int(j), int(r)))
+            self.logical["ping_reply"] += 1
+        if not requests:
+            return out
+        a, b = self.ping.requests(t)
+        dsts = b[a == self.i].tolist()
+        if dsts:
+            ids = np.arange(self._ping_id + 1, self._ping_id + 1 + len(dsts), dtype=np.int64)
+            self._ping_id += len(dsts)
+            self.ping.sent_requests(ids, np.full(len(ids), self.i, dtype=np.int64), t)
+            out.extend(
+                Outgoing(MsgKind.PING_REQUEST, int(j), int(r))
+                for j, r in zip(dsts, ids.tolist(), strict=True)
+            )
+            self.logical["ping_request"] += len(dsts)
+        return out
+
+    def recipients(self, msg: Outgoing) -> list[int]:
+        """The swarm indices a message goes to (for a unicast radio)."""
+        if msg.dst >= 0:
+            return [msg.dst]
+        if msg.kind == MsgKind.BEACON:
+            return [j for j in range(self.n) if self.channel_neighbor(j)]
+        # a broadcast-pattern status: followers and channel neighbours
+        return sorted(set(self.children) | {j for j in range(self.n) if self.channel_neighbor(j)})

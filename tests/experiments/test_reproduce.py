@@ -1,0 +1,101 @@
+"""``simfc reproduce``: every row of the paper's tables, mean +- std over seeds, claims checked."""
+
+from __future__ import annotations
+
+import csv
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from simfc.experiments import paper
+from simfc.experiments.reproduce import reproduce
+
+SHORT = ["scenario.duration_s=15", "pingall.start_s=2"]
+
+
+@pytest.fixture(scope="module")
+def rep(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    out = tmp_path_factory.mktemp("rep")
+    return reproduce(
+        "all", seeds=2, out=out, backend="ideal", progress=False, echo=False, overrides=SHORT
+    ), out
+
+
+def test_every_row_of_the_papers_tables_with_mean_and_std(rep) -> None:  # type: ignore[no-untyped-def]
+    r, _ = rep
+    t2, t3, t4 = r.tables["table2"], r.tables["table3"], r.tables["table4"]
+    assert len(t2.rows) == len(paper.paper_table("table2_metrics_by_trajectory")) == 16
+    assert len(t3.rows) == len(paper.paper_table("table3_broadcast_periods")) == 12
+    assert len(t4.rows) == 12  # 6 sizes x (simfc, apf-lf)
+    for t in (t2, t3, t4):
+        for row in t.rows:
+            for c in t.columns:
+                assert row[f"{c}_n"] == 2
+                assert math.isfinite(row[f"{c}_mean"]) and row[f"{c}_std"] >= 0.0
+    # the paper's values sit beside ours
+    f11 = next(x for x in t2.rows if x["follower"] == "F11" and x["trajectory"] == "line")
+    assert f11["TAD_m_paper"] == 20.69 and f11["EECR_percent_paper"] == 2.0
+    ref = next(x for x in t4.rows if x["method"] == "apf-lf" and x["number_of_uavs"] == 30)
+    assert ref["ACM_pkts_per_s_paper"] == 41.0
+    # the apf-lf pattern: every UAV broadcasts once per T1 (1 s): ACM = N exactly
+    assert ref["ACM_pkts_per_s_mean"] == pytest.approx(30.0, rel=0.05)
+
+
+def test_report_files_and_claims(rep) -> None:  # type: ignore[no-untyped-def]
+    r, out = rep
+    for name in ("table2", "table2_totals", "table3", "table4"):
+        rows = list(csv.DictReader((out / f"{name}.csv").read_text().splitlines()))
+        assert len(rows) == len(r.tables[name].rows)
+        assert pq.read_table(out / f"{name}.parquet").num_rows == len(rows)
+    text = (out / "REPORT.md").read_text()
+    assert "Table 3" in text and "| 3 | 5 | line |" in text
+    texts = {c.text for c in r.claims}
+    assert {
+        "EECR < 3 % for every pair",
+        "AAD < 0.025 m/s for every pair",
+        "NTAD rises with T22 (line)",
+        "NLP lowest near (3 s, 5 s) (round)",
+        "ACM grows with N (simfc)",
+        "NTAD grows with N (apf-lf)",
+    } <= texts
+    for c in r.claims:
+        assert f"**{c.text}**" in text
+        assert ("does not hold" if not c.holds else "holds") in text
+    pngs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert pngs == [
+        "line_distances.png",
+        "line_snapshots.png",
+        "round_distances.png",
+        "round_snapshots.png",
+    ]
+
+
+def test_rerun_resumes_from_the_ledger(rep) -> None:  # type: ignore[no-untyped-def]
+    r, out = rep
+    again = reproduce(
+        "table3", seeds=2, out=out, backend="ideal", progress=False, echo=False, overrides=SHORT
+    )
+    assert [x["NTAD_m_mean"] for x in again.tables["table3"].rows] == [
+        x["NTAD_m_mean"] for x in r.tables["table3"].rows
+    ]
+
+
+def test_bad_reproduce_input_is_one_line(tmp_path: Path) -> None:
+    for args in (
+        ["table9"],
+        ["--seeds", "0"],
+        ["table4", "--controllers", "simfc,nope"],
+        ["--backend", "carrier-pigeon"],
+    ):
+        p = subprocess.run(
+            [sys.executable, "-m", "simfc.cli", "reproduce", *args, "--out", str(tmp_path / "o")],
+            capture_output=True,
+            text=True,
+        )
+        assert p.returncode == 2, (args, p.stderr)
+        assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+        assert not (tmp_path / "o").exists()

@@ -1,0 +1,152 @@
+"""The agent's code path is the simulator's: same knowledge in, same command out.
+
+A probe wraps the simulator's sensing step and its controller, recording, every control
+period, the deliveries each UAV absorbs (message contents, arrival time, RSS), its own
+position estimate and velocity, the command the controller returned and the threat sets.
+Each follower's :class:`~simfc.field.core.AgentCore` is then fed exactly that UAV's share
+(as an agent receives it over the radio and from its autopilot) and must give the same
+command and the same threat set, period after period.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from simfc import controllers, sensing
+from simfc.comms import Comms
+from simfc.controllers import ControllerSpec
+from simfc.controllers.base import FlockingParams, Observation
+from simfc.field.core import AgentCore, Outgoing, Received, observation_row
+from simfc.network.base import MsgKind
+from simfc.scenario import Scenario, validate
+from simfc.simulation import build_world, initial_state, simulate
+
+RAW: dict[str, Any] = {
+    "scenario": {"name": "equivalence", "seed": 3, "duration_s": 40.0},
+    "swarm": {
+        "uav": [
+            {"id": "L11", "layer": 1},
+            {"id": "L12", "layer": 1, "follows": "L11"},
+            # two siblings 3 m apart, inside r1: they range each other by RSS and repel
+            {"id": "F11", "layer": 2, "follows": "L11", "position_m": [0.0, -12.0]},
+            {"id": "F12", "layer": 2, "follows": "L11", "position_m": [3.0, -12.0]},
+            {"id": "F21", "layer": 2, "follows": "L12"},
+        ],
+        "layer_altitude_m": [20.0, 15.0],
+        "leader_spacing_m": 38.0,
+    },
+    "flocking": {"controller": "probe", "r1_m": 5.0, "r2_m": 40.0, "v_max_mps": 6.0},
+    "trajectory": {"kind": "circle", "length_m": 400.0, "speed_mps": 3.0},
+    "wind": {"mean_mps": 2.0, "gust_sigma_mps": 0.6},
+    "network": {"backend": "ideal"},
+    "pingall": {"enabled": False},
+}
+
+
+def _record(monkeypatch: pytest.MonkeyPatch) -> tuple[Scenario, list[dict[str, Any]], list[Any]]:
+    records: list[dict[str, Any]] = []
+    commands: list[Any] = []
+    simfc_control = controllers.get("simfc")
+
+    def control(obs: Observation, params: FlockingParams) -> Any:
+        out = simfc_control(obs, params)
+        commands.append(out.copy())
+        return out
+
+    monkeypatch.setitem(controllers._REGISTRY, "probe", ControllerSpec(control=control))
+    observe = Comms.observe
+
+    def probe(self: Comms, t: float, state: Any, *near: Any) -> Any:
+        dl = self.pending
+        rec: dict[str, Any] = {"t": t, "dst": dl.dst.copy(), "t_arrive": dl.t_arrive.copy()}
+        rec["rss"], rec["hop"] = dl.rss_dbm.copy(), dl.hop_src.copy()
+        for name in ("kind", "src", "pos", "vel", "omega", "stamp"):
+            rec[name] = self.store.lookup(dl.msg_id, name) if dl.d else np.zeros((0, 3))
+        obs, own_est = observe(self, t, state, *near)
+        rec["own_est"], rec["vel_own"] = own_est.copy(), state.vel.copy()
+        rec["threat"] = (self.threat_i.copy(), self.threat_j.copy())
+        records.append(rec)
+        return obs, own_est
+
+    monkeypatch.setattr(Comms, "observe", probe)
+    sc = validate(RAW)
+    simulate(sc)
+    return sc, records, commands
+
+
+def test_agent_core_gives_the_simulators_commands(monkeypatch: pytest.MonkeyPatch) -> None:
+    sc, records, commands = _record(monkeypatch)
+    assert len(records) == len(commands) == 400
+    agent_sc = sc.model_copy(
+        update={"flocking": sc.flocking.model_copy(update={"controller": "simfc"})}
+    )
+    world = build_world(agent_sc)
+    state0 = initial_state(world)
+    threats_seen = 0
+    for i in np.flatnonzero(world.has_leader):
+        core = AgentCore(agent_sc, int(i), world)
+        # the formation is set up on the ground, as in the simulator: the leader's state is known
+        core.kn = sensing.initial_leader_knowledge(core.kn, state0, world.leader)
+        for k, (rec, cmd) in enumerate(zip(records, commands, strict=True)):
+            mine = np.flatnonzero(rec["dst"] == i)
+            inbox = [
+                Received(
+                    kind=MsgKind(int(rec["kind"][m])),
+                    src=int(rec["hop"][m]),
+                    pos=tuple(rec["pos"][m]),
+                    vel=tuple(rec["vel"][m]),
+                    omega=float(rec["omega"][m]),
+                    t_sent=float(rec["stamp"][m]),
+                    t_arrive=float(rec["t_arrive"][m]),
+                    rss_dbm=float(rec["rss"][m]),
+                )
+                for m in mine
+            ]
+            t = rec["t"]
+            core.absorb(t, rec["own_est"][i], inbox)
+            obs = core.observe(t, rec["own_est"][i], rec["vel_own"][i])
+            got = core.command(obs, t, rec["own_est"][i])
+            np.testing.assert_allclose(
+                got, cmd[i], rtol=0, atol=1e-12, err_msg=f"UAV {i}, step {k}"
+            )
+            ti, tj = rec["threat"]
+            assert core.threat == [int(j) for j in tj[ti == i]], f"UAV {i}, step {k}"
+            threats_seen += len(core.threat)
+    # the scenario exercised the threat potential and the follow potential's outer branch
+    assert threats_seen > 0
+    assert any(np.any(np.abs(c[1:]) > 0) for c in commands)
+
+
+def test_observation_row_keeps_one_uav() -> None:
+    n = 3
+    obs = Observation(
+        pos=np.arange(9.0).reshape(3, 3),
+        vel=np.zeros((n, 3)),
+        has_leader=np.array([False, True, True]),
+        leader_pos=np.ones((n, 3)),
+        leader_vel=np.zeros((n, 3)),
+        leader_omega=np.zeros(n),
+        leader_age=np.array([0.0, 1.0, 2.0]),
+        pair_i=np.array([1, 2, 1]),
+        pair_offset=np.arange(9.0).reshape(3, 3),
+        pair_vel=np.zeros((3, 3)),
+        pair_threat=np.array([True, False, False]),
+    )
+    row = observation_row(obs, 1)
+    assert row.n == 1 and row.leader_age.tolist() == [1.0]
+    assert row.pair_i.tolist() == [0, 0] and row.pair_offset[:, 0].tolist() == [0.0, 6.0]
+    assert row.pair_threat.tolist() == [True, False]
+
+
+def test_intended_receivers_follow_the_simulator() -> None:
+    sc = validate({**RAW, "flocking": {**RAW["flocking"], "controller": "simfc"}})
+    f11 = AgentCore(sc, 2)  # F11: leader L11, sibling F12 on L11's AP, sibling L12 on the backbone
+    assert f11.intended(MsgKind.STATUS, 0, 65535)
+    assert not f11.intended(MsgKind.STATUS, 1, 65535)
+    assert f11.intended(MsgKind.BEACON, 3, 65535) and not f11.intended(MsgKind.BEACON, 1, 65535)
+    assert f11.intended(MsgKind.LOCATION, 3, 2) and not f11.intended(MsgKind.LOCATION, 3, 4)
+    assert f11.recipients(Outgoing(MsgKind.BEACON)) == [3]
+    assert AgentCore(sc, 0).recipients(Outgoing(MsgKind.STATUS, 1)) == [1]
