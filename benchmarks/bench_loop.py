@@ -53,6 +53,14 @@ R2_M = 5000.0
 
 # the ideal / off settings of the optional subsystems, applied where the schema has the key
 CORE_OVERRIDES = ("sensing.mode=ideal", "network.backend=ideal", "pingall.enabled=false")
+# issue 3: the full loop, realistic sensing and the channel backend (the defaults)
+MODES = {
+    "core": (CORE_OVERRIDES, 2_000_000.0),
+    "full": (("pingall.enabled=false",), 500_000.0),
+    # PingAll on: every UAV pings 2 random peers every second (all pairs is N^2 pings)
+    "full-ping": (("pingall.peers=2", "pingall.start_s=0"), 0.0),
+}
+MODE = "core"
 
 
 def _has_key(dotted: str) -> bool:
@@ -73,7 +81,7 @@ def overrides(n: int, duration_s: float) -> list[str]:
         "metrics.record_interval_s=10",
         f"scenario.duration_s={duration_s}",
     ]
-    out += [o for o in CORE_OVERRIDES if _has_key(o.partition("=")[0])]
+    out += [o for o in MODES[MODE][0] if _has_key(o.partition("=")[0])]
     return out
 
 
@@ -134,7 +142,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--clock", choices=("wall", "cpu"), default="wall", help="clock for rates and ratios"
     )
+    parser.add_argument(
+        "--mode",
+        choices=tuple(MODES),
+        default="core",
+        help="core: ideal sensing/network (issue 2); full: realistic sensing + channel backend"
+        " (issue 3); full-ping: full with PingAll (2 peers per UAV)",
+    )
     args = parser.parse_args(argv)
+    global MODE, TARGET_RATE
+    MODE = args.mode
+    TARGET_RATE = MODES[MODE][1]
     sizes = tuple(args.sizes) if args.sizes else (SIZES[:3] if args.quick else SIZES)
     duration = args.duration or (10.0 if args.quick else 20.0)
     repeats = args.repeats or (1 if args.quick else 3)
@@ -147,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
         except ImportError:
             pass
         print(
-            f"simfc core loop: line scenario, {duration:g} s flight, T0 = 0.1 s; "
+            f"simfc loop ({MODE}): line scenario, {duration:g} s flight, T0 = 0.1 s; "
             f"python {platform.python_version()}, numpy {np.__version__}, one thread, "
             f"{args.clock} clock"
         )
@@ -180,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
 
     ok = True
     by_n = {t.n: t for t in timings}
-    if TARGET_N in by_n:
+    if TARGET_N in by_n and TARGET_RATE > 0:
         rate = by_n[TARGET_N].rate
         met = rate >= TARGET_RATE
         ok &= met

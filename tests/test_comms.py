@@ -172,3 +172,43 @@ def test_a_run_in_a_batch_is_bit_identical_to_the_run_alone(make_scenario) -> No
         simulate_batch([runs[0], make_scenario("trajectory.length_m=200")])
     grouped = simulate_many([runs[0], make_scenario("trajectory.length_m=200"), runs[1]])
     assert metrics_json(grouped[2].metrics) == metrics_json(alone[1].metrics)
+
+
+def test_more_offered_load_means_more_collisions_and_lost_pings() -> None:
+    """Table 3's mechanism (a): on a shared channel, load costs collisions, then pings."""
+    from simfc import scenario as sc
+
+    def run(interval: float):  # type: ignore[no-untyped-def]
+        return simulate(sc.load("line", [
+            "swarm.shape=[3,9]", f"pingall.interval_s={interval}", "pingall.start_s=2",
+            "scenario.duration_s=12"])).metrics
+
+    light, heavy = run(1.0), run(0.2)
+    coll_light = light["network"]["attempt_failures"]["collision"]
+    coll_heavy = heavy["network"]["attempt_failures"]["collision"]
+    assert coll_heavy > 5 * coll_light > 0
+    assert heavy["ping_loss_ratio"] > 0.5 > 0.01 > light["ping_loss_ratio"]
+    assert max(heavy["network"]["channel_busy_fraction"].values()) > 0.95
+
+
+def test_stale_leader_knowledge_breaks_links_and_loses_pings() -> None:
+    """Table 3's mechanism (b): a leader heard too rarely turns away; its followers drift out
+    of range, routes break and pings are lost."""
+    from simfc import scenario as sc
+
+    common = ['trajectory.kind="waypoints"',
+              "trajectory.waypoints_m=[[0,0],[400,0],[400,400],[0,400]]",
+              "protocol.omega_threshold_radps=10", "protocol.speed_threshold_mps=100",
+              "sensing.rss.q=2.5", "pingall.start_s=2", "scenario.duration_s=90",
+              "sensing.leader_timeout_s=200"]
+
+    def run(period: float):  # type: ignore[no-untyped-def]
+        return simulate(sc.load("line", [*common, f"timing.T21_s={period}",
+                                         f"timing.T22_s={period}"])).metrics
+
+    fresh, stale = run(1.0), run(100.0)
+    assert stale["leader_age_mean_s"] > 10 * fresh["leader_age_mean_s"]
+    assert max(p["max_distance"] for p in stale["pairs"]) > 500.0  # far beyond r2 = 70 m
+    assert stale["network"]["lost"]["no_route"] + stale["network"]["lost"]["retry_exhausted"] > 100
+    assert stale["NLP"] > 20 * max(fresh["NLP"], 1)
+    assert stale["NTAD"] > 3 * fresh["NTAD"]
