@@ -18,7 +18,7 @@ not depend on the company it keeps.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -146,6 +146,9 @@ class Comms:
             for s, a, b in zip(scenarios, self.off[:-1], self.off[1:], strict=True)
         ]
         self.proto = protocol.concat(parts)
+        if spec.messaging == "broadcast":
+            # the overhead-blind pattern of [24]: every UAV on the same fixed period from take-off
+            self.proto = replace(self.proto, location_due=np.zeros(n))
         self.ping = (
             PingAll.start_many(
                 sc.pingall, sizes, [stream(s.scenario.seed, "ping") for s in scenarios]

@@ -366,3 +366,29 @@ def test_flock_stays_cohesive_on_the_line(name: str) -> None:
         f, lead = ids.index(pair["follower"]), ids.index(pair["leader"])
         d = np.linalg.norm(pos[:, f] - pos[:, lead], axis=1)
         assert np.all(d[t >= sc.metrics.warmup_s] <= sc.flocking.r2_m)
+
+
+@pytest.mark.parametrize("name", ["apf-lf", "boids", "olfati-saber"])
+def test_broadcast_pattern_sends_n_times_duration_over_period(name: str) -> None:
+    """[24]'s pattern: every UAV broadcasts its full state every T1, nothing else (ACM)."""
+    from simfc import scenario as sc
+    from simfc.simulation import simulate
+
+    for T1 in (0.5, 1.0, 2.0):
+        m = simulate(
+            sc.load(
+                "line",
+                [
+                    f"flocking.controller={name}",
+                    f"timing.T1_s={T1}",
+                    "scenario.duration_s=20",
+                    "network.backend=ideal",
+                    "pingall.enabled=false",
+                ],
+            )
+        ).metrics
+        n = m["n_uavs"]
+        assert m["control_messages"] == n * 20.0 / T1
+        assert m["messages"]["status"]["messages"] == n * 20.0 / T1
+        assert "beacon" not in m["messages"] and "location" not in m["messages"]
+        assert m["ACM"] == pytest.approx(n / T1)
