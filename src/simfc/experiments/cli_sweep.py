@@ -5,7 +5,7 @@ it. Exit status: 0 when every run finished ``done``; 1 when some failed or were 
 resumes, and ``--retry-failed`` runs the failed ones again); 2 on bad input, before anything
 runs; 130 when interrupted (the finished runs stay in the ledger).
 
-Until ``simfc`` itself lists the command, ``python -m simfc.experiments.cli_sweep`` runs it.
+``python -m simfc.experiments.cli_sweep ARGS`` is the same as ``simfc sweep ARGS``.
 """
 
 from __future__ import annotations
@@ -14,9 +14,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
-
-from simfc.errors import InputError
+from typing import Any
 
 EXIT_INPUT = 2
 EXIT_FAILED = 1
@@ -100,25 +98,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_FAILED if failed or lost else 0
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise InputError("usage", message)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m simfc.experiments.cli_sweep SWEEP --out DIR ...`` (same as ``simfc sweep``)."""
-    parser = _Parser(prog="simfc")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    add_sweep_command(sub)
-    try:
-        args = parser.parse_args(["sweep", *(sys.argv[1:] if argv is None else argv)])
-        return int(args.func(args))
-    except InputError as exc:
-        print(f"simfc: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("simfc: interrupted", file=sys.stderr)
-        return 130
+    """``python -m simfc.experiments.cli_sweep SWEEP --out DIR ...``: ``simfc sweep ...``."""
+    from simfc.cli import main as simfc_main
+
+    return simfc_main(["sweep", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 from simfc.errors import InputError
 from simfc.field.frames import DEFAULT_REF, Reference
@@ -350,29 +350,12 @@ FIELD_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
 # --------------------------------------------------------------------------- standalone
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise InputError("usage", message)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="simfc", description="simfc field runtime")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    add_field_commands(sub)
-    return parser
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m simfc.field.cli``: the field commands with their own parser."""
-    try:
-        args = build_parser().parse_args(argv)
-        return FIELD_COMMANDS[args.command](args)
-    except InputError as exc:
-        print(f"simfc: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("simfc: interrupted", file=sys.stderr)
-        return 130
+    """``python -m simfc.field.cli ARGS``: the same as ``simfc ARGS`` (``swarm up`` starts
+    its agents and vehicle-sims this way)."""
+    from simfc.cli import main as simfc_main
+
+    return simfc_main(sys.argv[1:] if argv is None else list(argv))
 
 
 if __name__ == "__main__":
