@@ -13,6 +13,10 @@ Usage::
 
     python benchmarks/bench_channel.py                 # N = 10^3 and 10^4
     python benchmarks/bench_channel.py --sizes 1000 --steps 50
+    python benchmarks/bench_channel.py --sizes 9 --replicas 60   # 60 small swarms, one batch
+
+With ``--replicas R``, R swarms of N UAVs (each with its own seed) run as one batch through the
+backend's ``factory_many``; the figures are per UAV-step over the whole batch.
 
 The issue's budget for the channel model: well under 2 us per UAV per step at N = 10^4 (the
 whole loop must reach 500,000 UAV-steps/s). Exit status 0 when the N = 10^4 figure is under
@@ -36,7 +40,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from simfc import scenario as sc  # noqa: E402
-from simfc.network import MsgKind, Transmissions, get  # noqa: E402
+from simfc.network import MsgKind, Transmissions, get, get_many  # noqa: E402
 from simfc.swarm import build_hierarchy, initial_positions  # noqa: E402
 
 BUDGET_US = 2.0  # per UAV-step at N = 10^4
@@ -102,16 +106,46 @@ class Traffic:
         )
 
 
-def run(n: int, steps: int, warmup: int, seed: int = 1) -> dict[str, float]:
+def _batch(parts: list[Transmissions], sizes: list[int], id_stride: int) -> Transmissions:
+    """The replicas' messages as one table: global UAV indices, message ids apart."""
+    off = np.concatenate([[0], np.cumsum(sizes)])
+    shifted = [
+        Transmissions(
+            msg_id=p.msg_id + r * id_stride,
+            src=p.src + off[r],
+            kind=p.kind,
+            size_bytes=p.size_bytes,
+            t_sent=p.t_sent,
+            broadcast=p.broadcast,
+            rx_msg=p.rx_msg,
+            rx_dst=p.rx_dst + off[r],
+        )
+        for r, p in enumerate(parts)
+    ]
+    return Transmissions.concat(shifted)
+
+
+def run(n: int, steps: int, warmup: int, seed: int = 1, replicas: int = 1) -> dict[str, float]:
     scenario = sc.load(
         "line",
         [f"swarm.size={n}", f"swarm.backbone={round(math.sqrt(n))}", "pingall.enabled=false"],
     )
     h = build_hierarchy(scenario.swarm)
-    rng = np.random.default_rng(seed)
-    pos0 = initial_positions(scenario.swarm, h, np.zeros(2), 0.0, scenario.flocking.r1_m, rng)
-    traffic = Traffic(h.parent, rng)
-    net = get("channel")(scenario, h, np.random.default_rng(seed + 1))
+    rngs = [np.random.default_rng(seed + 17 * r) for r in range(replicas)]
+    pos0s = [
+        initial_positions(scenario.swarm, h, np.zeros(2), 0.0, scenario.flocking.r1_m, g)
+        for g in rngs
+    ]
+    traffics = [Traffic(h.parent, g) for g in rngs]
+    nets = [np.random.default_rng(seed + 1 + 17 * r) for r in range(replicas)]
+    if replicas == 1:
+        net = get("channel")(scenario, h, nets[0])
+        traffic, pos0 = traffics[0], pos0s[0]
+    else:
+        many = get_many("channel")
+        assert many is not None
+        net = many([scenario] * replicas, [h] * replicas, nets)
+        pos0 = np.concatenate(pos0s)
     dt = scenario.timing.T0_s
     spent = cpu = 0.0
     receptions = 0
@@ -119,7 +153,10 @@ def run(n: int, steps: int, warmup: int, seed: int = 1) -> dict[str, float]:
     for k in range(warmup + steps):
         t = k * dt
         pos = pos0 + np.array([SPEED_MPS * t, 0.0, 0.0])
-        tx = traffic.at(t, dt)
+        if replicas == 1:
+            tx = traffic.at(t, dt)
+        else:
+            tx = _batch([tr.at(t, dt) for tr in traffics], [h.n] * replicas, 1 << 40)
         start, start_cpu = time.perf_counter(), time.process_time()
         d = net.step(t, dt, pos, tx)
         took, took_cpu = time.perf_counter() - start, time.process_time() - start_cpu
@@ -128,11 +165,12 @@ def run(n: int, steps: int, warmup: int, seed: int = 1) -> dict[str, float]:
             cpu += took_cpu
             receptions += len(tx.rx_msg)
             delivered += d.d
-    st = net.stats()
+    st = net.stats() if replicas == 1 else net.stats_of(0)
+    total = n * replicas
     return {
-        "n": n,
-        "us_per_uav_step": spent / (n * steps) * 1e6,
-        "cpu_us_per_uav_step": cpu / (n * steps) * 1e6,
+        "n": total,
+        "us_per_uav_step": spent / (total * steps) * 1e6,
+        "cpu_us_per_uav_step": cpu / (total * steps) * 1e6,
         "ms_per_step": spent / steps * 1e3,
         "rx_per_step": receptions / steps,
         "delivery": delivered / max(receptions, 1),
@@ -146,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
     parser.add_argument("--steps", type=int, default=100, help="timed control periods")
     parser.add_argument("--warmup", type=int, default=100, help="untimed periods first")
+    parser.add_argument("--replicas", type=int, default=1, help="swarms of N run as one batch")
     args = parser.parse_args(argv)
     print(
         f"simfc channel backend: line scenario, T0 = 0.1 s, STATUS + BEACON 1/s, no PingAll; "
@@ -159,15 +198,16 @@ def main(argv: list[str] | None = None) -> int:
     print("-" * len(header))
     ok = True
     for n in args.sizes:
-        r = run(n, args.steps, args.warmup)
+        r = run(n, args.steps, args.warmup, replicas=args.replicas)
+        label = str(n) if args.replicas == 1 else f"{args.replicas}x{n}"
         print(
-            f"{n:>7} {r['us_per_uav_step']:>12.3f} {r['cpu_us_per_uav_step']:>7.3f} "
+            f"{label:>7} {r['us_per_uav_step']:>12.3f} {r['cpu_us_per_uav_step']:>7.3f} "
             f"{r['ms_per_step']:>9.2f} "
             f"{r['rx_per_step']:>16,.0f} {r['delivery']:>10.3f} {r['routing_per_s']:>14,.0f} "
             f"{r['links']:>9,}",
             flush=True,
         )
-        if n == 10_000:
+        if n == 10_000 and args.replicas == 1:
             met = r["us_per_uav_step"] < BUDGET_US
             ok &= met
             print(

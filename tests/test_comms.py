@@ -179,9 +179,17 @@ def test_more_offered_load_means_more_collisions_and_lost_pings() -> None:
     from simfc import scenario as sc
 
     def run(interval: float):  # type: ignore[no-untyped-def]
-        return simulate(sc.load("line", [
-            "swarm.shape=[3,9]", f"pingall.interval_s={interval}", "pingall.start_s=2",
-            "scenario.duration_s=12"])).metrics
+        return simulate(
+            sc.load(
+                "line",
+                [
+                    "swarm.shape=[3,9]",
+                    f"pingall.interval_s={interval}",
+                    "pingall.start_s=2",
+                    "scenario.duration_s=12",
+                ],
+            )
+        ).metrics
 
     light, heavy = run(1.0), run(0.2)
     coll_light = light["network"]["attempt_failures"]["collision"]
@@ -196,15 +204,21 @@ def test_stale_leader_knowledge_breaks_links_and_loses_pings() -> None:
     of range, routes break and pings are lost."""
     from simfc import scenario as sc
 
-    common = ['trajectory.kind="waypoints"',
-              "trajectory.waypoints_m=[[0,0],[400,0],[400,400],[0,400]]",
-              "protocol.omega_threshold_radps=10", "protocol.speed_threshold_mps=100",
-              "sensing.rss.q=2.5", "pingall.start_s=2", "scenario.duration_s=90",
-              "sensing.leader_timeout_s=200"]
+    common = [
+        'trajectory.kind="waypoints"',
+        "trajectory.waypoints_m=[[0,0],[400,0],[400,400],[0,400]]",
+        "protocol.omega_threshold_radps=10",
+        "protocol.speed_threshold_mps=100",
+        "sensing.rss.q=2.5",
+        "pingall.start_s=2",
+        "scenario.duration_s=90",
+        "sensing.leader_timeout_s=200",
+    ]
 
     def run(period: float):  # type: ignore[no-untyped-def]
-        return simulate(sc.load("line", [*common, f"timing.T21_s={period}",
-                                         f"timing.T22_s={period}"])).metrics
+        return simulate(
+            sc.load("line", [*common, f"timing.T21_s={period}", f"timing.T22_s={period}"])
+        ).metrics
 
     fresh, stale = run(1.0), run(100.0)
     assert stale["leader_age_mean_s"] > 10 * fresh["leader_age_mean_s"]

@@ -132,18 +132,23 @@ def test_threat_set_by_rss_in_the_observation() -> None:
 
 @pytest.mark.parametrize(
     ("override", "field"),
-    [("sensing.rss.q=-2", "sensing.rss.q"), ("timing.T21_s=9", "timing"),
-     ("network.backend=carrier-pigeon", "network.backend"),
-     ("sensing.rss.ewma_weight=0", "sensing.rss.ewma_weight")],
+    [
+        ("sensing.rss.q=-2", "sensing.rss.q"),
+        ("timing.T21_s=9", "timing"),
+        ("network.backend=carrier-pigeon", "network.backend"),
+        ("sensing.rss.ewma_weight=0", "sensing.rss.ewma_weight"),
+    ],
 )
-def test_bad_sensing_and_network_input_is_one_line(override: str, field: str,
-                                                   tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_bad_sensing_and_network_input_is_one_line(override: str, field: str, tmp_path) -> None:  # type: ignore[no-untyped-def]
     import subprocess
     import sys
 
     out = tmp_path / "o"
-    p = subprocess.run([sys.executable, "-m", "simfc.cli", "run", "line", "--set", override,
-                        "--out", str(out)], capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, "-m", "simfc.cli", "run", "line", "--set", override, "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and field in lines[0] and "Traceback" not in p.stderr

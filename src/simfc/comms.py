@@ -12,8 +12,9 @@ So a controller never acts on a message before it could have arrived. With ``sen
 "ideal"`` the Observation is the true state (the network still runs, for ACM and NLP).
 
 A :class:`Comms` serves a batch of independent runs (one run is a batch of one): UAV arrays are
-global, while every random stream, network backend and counter is per run, so a run's numbers do
-not depend on the company it keeps.
+global, while every random stream and counter is per run, and the network carries each run as it
+would alone (one backend for the batch when the backend offers ``factory_many``, else one per
+run), so a run's numbers do not depend on the company it keeps.
 """
 
 from __future__ import annotations
@@ -116,10 +117,20 @@ class Comms:
             for h, s in zip(hierarchies, scenarios, strict=True)
         ]
         self.topo = RadioTopology.concat(topos, self.h, self.off)
-        self.backends: list[NetworkBackend] = [
-            network.get(s.network.backend)(s, h, stream(s.scenario.seed, "channel"))
-            for s, h in zip(scenarios, hierarchies, strict=True)
-        ]
+        # one backend for the whole batch when the backend can carry one, else one per run
+        rngs = [stream(s.scenario.seed, "channel") for s in scenarios]
+        many = network.get_many(sc.network.backend)
+        self.batch: network.BatchNetwork | None = (
+            many(scenarios, hierarchies, rngs) if many is not None else None
+        )
+        self.backends: list[NetworkBackend] = (
+            []
+            if self.batch is not None
+            else [
+                network.get(s.network.backend)(s, h, g)
+                for s, h, g in zip(scenarios, hierarchies, rngs, strict=True)
+            ]
+        )
         self.rng_gnss = [stream(s.scenario.seed, "gnss") for s in scenarios]
         self.gnss = [
             sensing.Gnss.start(sc.sensing.gnss, state.pos[a:b], g)
@@ -450,6 +461,8 @@ class Comms:
 
     def _network(self, t: float, pos: FloatArray, tx: Transmissions) -> Deliveries:
         T0 = self.sc.timing.T0_s
+        if self.batch is not None:
+            return self.batch.step(t, T0, pos, tx)
         if self.R == 1:
             return self.backends[0].step(t, T0, pos, tx)
         out = []
@@ -513,7 +526,7 @@ class Comms:
                 "delay_p95_s": float(np.percentile(delays, 95)) if len(delays) else None,
             }
         a, b = self.off[r], self.off[r + 1]
-        stats = self.backends[r].stats()
+        stats = self.batch.stats_of(r) if self.batch is not None else self.backends[r].stats()
         out: dict[str, Any] = {
             "ACM": control / duration_s if duration_s > 0 else 0.0,
             "control_messages": control,
@@ -533,6 +546,8 @@ class Comms:
         return out
 
     def close(self) -> None:
+        if self.batch is not None:
+            self.batch.close()
         for b in self.backends:
             b.close()
 

@@ -6,7 +6,9 @@
 - Table 4: N = 5, 10, ..., 30 UAVs on the round trajectory for SIMFC and the reference method
   [24] (``apf-lf``), optionally more controllers: NTAD, ACM. The paper does not say how its
   larger swarms were organised; we keep its cluster size (about two followers per leader):
-  ``backbone = ceil(N / 3)`` leaders, the rest shared out evenly.
+  ``backbone = ceil(N / 3)`` leaders, the rest shared out evenly. PingAll is off: the paper
+  runs it for Table 3 ("to validate this inference, we run the PingAll module"), and Table 4
+  reports only NTAD and ACM.
 
 Every cell is the mean and standard deviation over the seeds. The paper's values come from the
 package's copy of ``paper/tables``.
@@ -85,6 +87,7 @@ def table4_runs(
                     f"flocking.controller={ctrl}",
                     f"scenario.seed={seed}",
                     f'scenario.name="round-{n}"',
+                    "pingall.enabled=false",
                     *(extra or []),
                 ]
                 out.append(

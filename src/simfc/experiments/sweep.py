@@ -394,15 +394,24 @@ def run_many(
 
 
 def _batches(todo: list[RunItem], batch_size: int, workers: int) -> list[list[int]]:
-    """Indices of ``todo`` in tasks: compatible runs together, at most ``batch_size`` each, and
-    split finely enough that every worker gets work."""
+    """Indices of ``todo`` in tasks: compatible runs together, at most ``batch_size`` each, cut
+    finely enough to keep every worker busy, the costliest first (longest-first scheduling)."""
     if batch_size <= 1:
         return [[i] for i in range(len(todo))]
+    from simfc.scenario import steps
     from simfc.simulation import batch_groups
+    from simfc.swarm import build_hierarchy
 
     groups = batch_groups([it.scenario for it in todo])
-    size = max(1, min(batch_size, -(-len(todo) // max(1, 2 * workers))))
-    return [g[k : k + size] for g in groups for k in range(0, len(g), size)]
+    size = max(1, min(batch_size, -(-len(todo) // max(1, 4 * workers))))
+    tasks = [g[k : k + size] for g in groups for k in range(0, len(g), size)]
+
+    def cost(task: list[int]) -> int:
+        return sum(
+            steps(todo[i].scenario) * build_hierarchy(todo[i].scenario.swarm).n for i in task
+        )
+
+    return sorted(tasks, key=cost, reverse=True)
 
 
 def _execute(

@@ -2,24 +2,46 @@
 
 Each entry is a ``"module:factory"`` string imported on first use, so ``import simfc`` never
 imports ns-3. A factory is ``factory(scenario, hierarchy, rng) -> NetworkBackend``.
+
+A backend module may also offer ``factory_many(scenarios, hierarchies, rngs) -> BatchNetwork``:
+one instance for a batch of independent runs, with UAV indices global over the batch (run ``r``
+owns the UAVs from the sum of the earlier runs' sizes). :func:`get_many` finds it (None when
+the backend has none; the batch then gets one instance per run).
 """
 
 from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 from simfc.errors import InputError
 from simfc.network.base import (
     CONTROL_KINDS,
     Deliveries,
+    FloatArray,
     MsgKind,
     NetworkBackend,
     Transmissions,
 )
 
+
+class BatchNetwork(Protocol):
+    """A backend carrying a batch of independent runs at once (global UAV indices)."""
+
+    def step(self, t: float, dt: float, pos: FloatArray, tx: Transmissions) -> Deliveries:
+        """As :meth:`NetworkBackend.step`, for every run's UAVs and messages."""
+        ...
+
+    def stats_of(self, r: int) -> dict[str, Any]:
+        """Run ``r``'s counters: those a single instance carrying run ``r`` alone reports."""
+        ...
+
+    def close(self) -> None: ...
+
+
 Factory = Callable[..., NetworkBackend]
+ManyFactory = Callable[..., BatchNetwork]
 
 _REGISTRY: dict[str, str | Factory] = {
     "ideal": "simfc.network.ideal:factory",
@@ -29,10 +51,19 @@ _REGISTRY: dict[str, str | Factory] = {
 
 _EXTRAS = {"ns3": "pip install 'simfc[ns3]'"}
 
+# where a string entry came from, to find the module's ``factory_many``; explicit batch factories
+_MODULES: dict[str, str] = {}
+_MANY: dict[str, ManyFactory] = {}
 
-def register(name: str, entry: str | Factory) -> None:
-    """Register a backend factory under ``name``."""
+
+def register(name: str, entry: str | Factory, many: ManyFactory | None = None) -> None:
+    """Register a backend factory under ``name`` (``many``: its batch factory, if any; a
+    ``"module:factory"`` entry's module may offer one as ``factory_many`` instead)."""
     _REGISTRY[name] = entry
+    _MODULES.pop(name, None)
+    _MANY.pop(name, None)
+    if many is not None:
+        _MANY[name] = many
 
 
 def names() -> list[str]:
@@ -66,17 +97,33 @@ def get(name: str) -> Factory:
             ) from None
         entry = getattr(mod, attr)
         _REGISTRY[name] = entry
+        _MODULES[name] = module
     return entry
+
+
+def get_many(name: str) -> ManyFactory | None:
+    """The batch factory of backend ``name``: its module's ``factory_many``, or the one given
+    to :func:`register`; None when it has none."""
+    get(name)
+    if name in _MANY:
+        return _MANY[name]
+    module = _MODULES.get(name)
+    if module is None:
+        return None
+    many: ManyFactory | None = getattr(importlib.import_module(module), "factory_many", None)
+    return many
 
 
 __all__ = [
     "CONTROL_KINDS",
+    "BatchNetwork",
     "Deliveries",
     "MsgKind",
     "NetworkBackend",
     "Transmissions",
     "check",
     "get",
+    "get_many",
     "names",
     "register",
 ]

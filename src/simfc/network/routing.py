@@ -22,6 +22,11 @@ layer-1 gateway, crosses the backbone, and descends to its destination; two UAVs
 gateway meet at their lowest common leader, without the backbone (as
 :meth:`RadioTopology.route`, vectorised). Routes are padded ``(m, W)`` arrays of UAV indices
 (-1 after the end); hop ``k`` goes from column ``k`` to column ``k + 1``.
+
+A batch of independent runs shares one :class:`BackboneRouting` (:meth:`BackboneRouting.concat`):
+the runs' backbones are disjoint components of one graph, HELLOs are heard within a run only,
+and what a run alone keeps as one number (topology version, refresh count, the time of the
+last relay computation) is kept per run.
 """
 
 from __future__ import annotations
@@ -48,8 +53,9 @@ def _empty_i() -> IntArray:
 def expand(start: IntArray, count: IntArray) -> tuple[IntArray, IntArray]:
     """The ranges ``[start[k], start[k] + count[k])`` flattened: (``k`` of each element, the
     element)."""
-    k = np.repeat(np.arange(len(start), dtype=np.int64), count)
-    offset = np.repeat(start - (np.cumsum(count) - count), count)
+    k: IntArray = np.arange(len(start), dtype=np.int64).repeat(count)
+    before: IntArray = count.cumsum() - count
+    offset: IntArray = (start - before).repeat(count)
     return k, np.arange(len(k), dtype=np.int64) + offset
 
 
@@ -64,12 +70,35 @@ def periodic_events(
     first = np.maximum(first, 0.0)
     last = np.ceil((t1 - phase) / period - 1e-12)  # exclusive
     count = np.maximum(last - first, 0.0).astype(np.int64)
-    if not count.any():
+    if not np.count_nonzero(count):
         return _empty_i(), np.zeros(0)
     owner = np.repeat(np.arange(len(phase), dtype=np.int64), count)
     starts = np.cumsum(count) - count
     k = np.arange(len(owner)) - np.repeat(starts, count) + np.repeat(first, count)
     return owner, phase[owner] + k * period
+
+
+@dataclass
+class EventClock:
+    """:func:`periodic_events` for consecutive periods, with a shortcut: once a period has
+    been evaluated, no event can fall before the earliest next event time, so periods that
+    end well before it (and start where the last one ended, or later) have none."""
+
+    phase: FloatArray
+    period: float
+    _t1: float = np.inf  # end of the last period evaluated
+    _next: float = -np.inf  # earliest event at or after it
+
+    MARGIN_S = 1e-9  # far above the rounding of the event times and the 1e-12 fudge
+
+    def events(self, t: float, t1: float) -> tuple[IntArray, FloatArray]:
+        if t >= self._t1 and t1 + self.MARGIN_S <= self._next:
+            return _empty_i(), np.zeros(0)
+        out = periodic_events(self.phase, self.period, t, t1)
+        if len(self.phase):
+            nxt = np.maximum(np.ceil((t1 - self.phase) / self.period - 1e-12), 0.0)
+            self._t1, self._next = t1, float((self.phase + nxt * self.period).min())
+        return out
 
 
 @dataclass
@@ -79,7 +108,8 @@ class BackboneRouting:
     Backbone nodes are numbered locally ``0 .. B-1`` (``nodes[k]`` is the UAV index). The link
     table holds, per directed pair ``u -> v`` (key ``u * B + v``), the last time ``v`` heard a
     HELLO of ``u``. The advertised topology holds, per originator ``o`` and neighbour ``v``
-    (key ``o * B + v``), the time of the TC that advertised it.
+    (key ``o * B + v``), the time of the TC that advertised it. ``rep[k]`` is the run of node
+    ``k`` in a batch; ``version[r]`` counts the changes of run ``r``'s advertised topology.
     """
 
     nodes: IntArray
@@ -87,21 +117,32 @@ class BackboneRouting:
     hello_phase: FloatArray
     tc_phase: FloatArray
     section: ChannelSection
+    rep: IntArray = field(default_factory=_empty_i)
     heard_key: IntArray = field(default_factory=_empty_i)
     heard_t: FloatArray = field(default_factory=lambda: np.zeros(0))
     adv_key: IntArray = field(default_factory=_empty_i)
     adv_t: FloatArray = field(default_factory=lambda: np.zeros(0))
-    version: int = 0
-    refreshes: int = 0
+    version: IntArray = field(default_factory=lambda: np.zeros(1, dtype=np.int64))
+    refreshes: IntArray = field(default_factory=lambda: np.zeros(1, dtype=np.int64))
     _edges: IntArray = field(default_factory=_empty_i)
     _graph: csr_matrix | None = None
     _pred: dict[int, IntArray] = field(default_factory=dict)
-    _relay_version: int = -1
-    _relay_time: float = -np.inf
+    _relay_version: IntArray = field(default_factory=lambda: np.full(1, -1, dtype=np.int64))
+    _relay_time: FloatArray = field(default_factory=lambda: np.full(1, -np.inf))
     _relays: IntArray = field(default_factory=_empty_i)
     _comp: IntArray = field(default_factory=_empty_i)
     _comp_size: IntArray = field(default_factory=_empty_i)
     _degree: IntArray = field(default_factory=_empty_i)
+
+    def __post_init__(self) -> None:
+        self._hello_clock = EventClock(self.hello_phase, self.section.hello_s)
+        self._tc_clock = EventClock(self.tc_phase, self.section.tc_s)
+        b = len(self.nodes)
+        if len(self.rep) != b:
+            self.rep = np.zeros(b, dtype=np.int64)
+        for name in ("_comp", "_comp_size", "_degree"):
+            if len(getattr(self, name)) != b:
+                setattr(self, name, np.zeros(b, dtype=np.int64))
 
     @classmethod
     def build(
@@ -119,20 +160,47 @@ class BackboneRouting:
             section=section,
         )
 
+    @classmethod
+    def concat(cls, parts: list[BackboneRouting], offsets: IntArray) -> BackboneRouting:
+        """The routings of a batch's runs (each built alone, with its own generator) as one,
+        with global UAV indices (run ``r``'s UAVs from ``offsets[r]``)."""
+        if len(parts) == 1:
+            return parts[0]
+        nodes = np.concatenate([p.nodes + o for p, o in zip(parts, offsets, strict=False)])
+        local = np.full(int(offsets[len(parts)]), -1, dtype=np.int64)
+        local[nodes] = np.arange(len(nodes))
+        R = len(parts)
+        return cls(
+            nodes=nodes,
+            local=local,
+            hello_phase=np.concatenate([p.hello_phase for p in parts]),
+            tc_phase=np.concatenate([p.tc_phase for p in parts]),
+            section=parts[0].section,
+            rep=np.repeat(np.arange(R, dtype=np.int64), [p.B for p in parts]),
+            version=np.zeros(R, dtype=np.int64),
+            refreshes=np.zeros(R, dtype=np.int64),
+            _relay_version=np.full(R, -1, dtype=np.int64),
+            _relay_time=np.full(R, -np.inf),
+        )
+
     @property
     def B(self) -> int:
         return len(self.nodes)
+
+    @property
+    def R(self) -> int:
+        return len(self.version)
 
     # ----------------------------------------------------------------- events
 
     def hellos(self, t: float, t1: float) -> tuple[IntArray, FloatArray]:
         """HELLO emissions in ``[t, t1)``: (UAV index, time)."""
-        k, when = periodic_events(self.hello_phase, self.section.hello_s, t, t1)
+        k, when = self._hello_clock.events(t, t1)
         return self.nodes[k], when
 
     def tcs(self, t: float, t1: float) -> tuple[IntArray, FloatArray]:
         """TC originations in ``[t, t1)``: (UAV index, time)."""
-        k, when = periodic_events(self.tc_phase, self.section.tc_s, t, t1)
+        k, when = self._tc_clock.events(t, t1)
         return self.nodes[k], when
 
     # ----------------------------------------------------------------- link sensing
@@ -145,7 +213,7 @@ class BackboneRouting:
         key = self.local[src] * b + self.local[dst]
         order = np.lexsort((when, key))
         key, when = key[order], when[order]
-        last = np.r_[key[1:] != key[:-1], True]
+        last = np.concatenate((key[1:] != key[:-1], [True]))
         key, when = key[last], when[last]  # latest per key
         pos = np.searchsorted(self.heard_key, key)
         found = pos < len(self.heard_key)
@@ -220,11 +288,18 @@ class BackboneRouting:
         edges = np.unique(np.minimum(u, v) * b + np.maximum(u, v))
         if len(edges) == len(self._edges) and np.array_equal(edges, self._edges):
             return
+        if self.R == 1:
+            self.version += 1
+            self.refreshes += 1
+            self._pred = {}
+        else:  # only the runs whose edges changed have a new topology
+            changed = np.zeros(self.R, dtype=bool)
+            changed[self.rep[np.setxor1d(edges, self._edges) // b]] = True
+            self.version += changed
+            self.refreshes += changed
+            self._pred = {s: p for s, p in self._pred.items() if not changed[self.rep[s]]}
         self._edges = edges
-        self.version += 1
-        self.refreshes += 1
         self._graph = None
-        self._pred = {}
 
     def graph(self) -> csr_matrix:
         """The advertised topology as a symmetric ``(B, B)`` adjacency matrix."""
@@ -253,14 +328,16 @@ class BackboneRouting:
         """
         if not len(src) or self.B == 0:
             return _empty_i(), _empty_i()
-        stale = self._relay_version != self.version
-        if stale and t - self._relay_time >= self.section.hello_s - 1e-9:
-            self._compute_relays()
-            self._relay_version = self.version
-            self._relay_time = t
+        o = self.local[src]
+        runs = np.unique(self.rep[o])
+        stale = self._relay_version[runs] != self.version[runs]
+        due = runs[stale & (t - self._relay_time[runs] >= self.section.hello_s - 1e-9)]
+        if len(due):
+            self._compute_relays(due)
+            self._relay_version[due] = self.version[due]
+            self._relay_time[due] = t
         if not len(self._relays):
             return _empty_i(), _empty_i()
-        o = self.local[src]
         needs = self._degree[o] + 1 < self._comp_size[o]
         # relays sorted by component: a CSR of relays per component
         rc = self._comp[self._relays]
@@ -273,22 +350,29 @@ class BackboneRouting:
         keep = r != o[idx]
         return idx[keep], self.nodes[r[keep]]
 
-    def _compute_relays(self) -> None:
+    def _compute_relays(self, runs: IntArray) -> None:
+        """The relays of runs ``runs`` (the greedy picks within one run are those it makes
+        alone: the components are disjoint); the other runs keep theirs."""
         g = self.graph()
         b = self.B
-        self._degree = np.diff(g.indptr).astype(np.int64)
+        mine = np.isin(self.rep, runs) if self.R > 1 else np.ones(b, dtype=bool)
         ncomp, comp = connected_components(g, directed=False)
-        self._comp = comp.astype(np.int64)
-        self._comp_size = np.bincount(comp, minlength=ncomp)[comp].astype(np.int64)
+        label = np.full(ncomp, b, dtype=np.int64)  # a component is named by its first node
+        np.minimum.at(label, comp, np.arange(b, dtype=np.int64))
+        size = np.bincount(comp, minlength=ncomp)[comp].astype(np.int64)
+        self._degree[mine] = np.diff(g.indptr)[mine]
+        self._comp[mine] = label[comp][mine]
+        self._comp_size[mine] = size[mine]
         closed = (g + csr_matrix((np.ones(b), (np.arange(b), np.arange(b))), shape=(b, b))).tocsr()
-        uncovered = (self._comp_size > 1).astype(np.float64)  # lone nodes relay nothing
+        uncovered = ((size > 1) & mine).astype(np.float64)  # lone nodes relay nothing
         chosen: list[int] = []
         while uncovered.any():
             gain = closed @ uncovered
             best = int(np.argmax(gain))
             chosen.append(best)
             uncovered[closed.indices[closed.indptr[best] : closed.indptr[best + 1]]] = 0.0
-        self._relays = np.asarray(sorted(chosen), dtype=np.int64)
+        kept = self._relays[~mine[self._relays]]
+        self._relays = np.sort(np.concatenate([kept, np.asarray(chosen, dtype=np.int64)]))
 
     # ----------------------------------------------------------------- routes
 

@@ -1,0 +1,197 @@
+"""Attempts of the ``channel`` backend: success draws, shadowing, hidden-terminal interference,
+retries.
+
+A frame's attempt reaches a receiver with ``RSS = mean + w`` (``w`` the shadowing, drawn per
+reception and attempt), ``SINR = RSS - 10 log10(N + I)`` (``I`` the mean powers of the hidden
+terminals that overlap it, each with probability ``1 - exp(-lambda (T_frame + T_other))``) and
+packet error rate :func:`~simfc.network.channel.phy.per_logistic`. A frame that met a same-slot
+contender is lost (*collision*); a loss is also a collision when the draw would have passed
+without the interference, else a *per_error*. A unicast hop is retried up to ``retry_limit``
+times with a doubled contention window.
+
+Draw order, per run (as alone): the frames' backoffs, then per attempt the same-slot draws, the
+shadowing, the overlap draws, the error draws; then per retry the retried frames' backoffs and
+their attempt's draws.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from simfc.network.base import FloatArray, IntArray
+from simfc.network.channel.mac import XYZ, Contention, d2_of
+from simfc.network.channel.phy import BoolArray, Phy, per_logistic
+from simfc.network.channel.replicas import Layout, Streams
+from simfc.network.channel.tables import COLLISION, PER_ERROR, any_, where_
+from simfc.network.routing import expand
+from simfc.scenario import ChannelSection
+
+Rx = tuple[IntArray, IntArray, IntArray, FloatArray]  # frame, receiver, reception row, mean RSS
+
+
+class Outcome(NamedTuple):
+    """Every attempt of every frame of a hop level."""
+
+    attempts: FloatArray  # (frames,) attempts made
+    backoff: FloatArray  # (frames,) backoff time of all attempts (s)
+    ok: BoolArray  # (receptions,) received
+    rss: FloatArray  # (receptions,) RSS of the last attempt (dBm)
+    cause: IntArray  # (receptions,) cause of the last failure
+    fails: IntArray | None  # (R, 2) failed attempts by run: per_error, collision (None: 0)
+
+
+@dataclass(frozen=True)
+class Radio:
+    """What the attempts need: constants, the runs' layout and generators."""
+
+    phy: Phy
+    sec: ChannelSection
+    layout: Layout
+    streams: Streams
+
+    def transmit(
+        self,
+        xyz: XYZ,
+        rep_f: IntArray,
+        q: IntArray,
+        C: Contention,
+        rx: Rx,
+        air: FloatArray,
+    ) -> Outcome:
+        """Every attempt of the frames (sorted by run; ``rep_f`` their runs, ``q`` their rows
+        in ``C``) at their receptions ``rx``."""
+        phy, sec, lay = self.phy, self.sec, self.layout
+        rx_f, _, rx_r, _ = rx
+        nf = len(rep_f)
+        fails: list[IntArray] = []
+        attempts = np.ones(nf)
+        act = np.arange(nf)
+        c_f = lay.counts(rep_f)
+        c_rx = lay.counts(rep_f, rx_f)
+        cand = self._candidates(C, q, act)
+        c_h = lay.counts(rep_f, cand[0]) if cand is not None else [0] * lay.R
+        bo, *draws = self.streams.attempt(c_f, c_rx, c_h, sec.cw_min + 1)
+        backoff = bo * phy.slot
+        ok, rss, cause = self._attempt(xyz, rep_f, q, C, rx, air, act, None, cand, draws, fails)
+        pend = where_((rx_r < 0) & ~ok)  # unicast hops (one reception each) to retry
+        for k in range(1, sec.retry_limit + 1):
+            if not len(pend):
+                break
+            act = rx_f[pend]
+            attempts[act] += 1.0
+            cw = min((sec.cw_min + 1) * 2**k - 1, sec.cw_max)
+            c_a = lay.counts(rep_f, act)
+            cand = self._candidates(C, q, act)
+            c_h = lay.counts(rep_f, act[cand[0]]) if cand is not None else [0] * lay.R
+            bo, *draws = self.streams.attempt(c_a, c_a, c_h, cw + 1)
+            backoff[act] += bo * phy.slot
+            good, s, why = self._attempt(xyz, rep_f, q, C, rx, air, act, pend, cand, draws, fails)
+            ok[pend], rss[pend], cause[pend] = good, s, why
+            pend = pend[~good]
+        n_fail = (fails[0] if len(fails) == 1 else sum(fails[1:], fails[0])) if fails else None
+        return Outcome(attempts, backoff, ok, rss, cause, n_fail)
+
+    @staticmethod
+    def _candidates(C: Contention, q: IntArray, act: IntArray) -> tuple[IntArray, IntArray] | None:
+        """The hidden terminals that may overlap frames ``act``: (index into ``act``,
+        interferer row of ``C``); None when there are none."""
+        if not len(C.h_idx):
+            return None
+        qa = q[act]
+        lo = C.h_ptr[qa]
+        pf, ph = expand(lo, C.h_ptr[qa + 1] - lo)
+        if not len(pf):
+            return None
+        return pf, C.h_idx[ph]
+
+    def _attempt(
+        self,
+        xyz: XYZ,
+        rep_f: IntArray,
+        q: IntArray,
+        C: Contention,
+        rx: Rx,
+        air: FloatArray,
+        act: IntArray,
+        rxs: IntArray | None,
+        cand: tuple[IntArray, IntArray] | None,
+        draws: list[FloatArray],
+        fails: list[IntArray],
+    ) -> tuple[BoolArray, FloatArray, IntArray]:
+        """One attempt of frames ``act`` at receptions ``rxs``, one per frame, aligned (None:
+        every frame, at all its receptions)."""
+        phy, sec = self.phy, self.sec
+        u_slot, z, u_overlap, u_err = draws
+        rx_f, _, _, mean = rx
+        every = rxs is None
+        slot_hit = u_slot < C.p_slot[q if every else q[act]]
+        any_hit = any_(slot_hit)
+        hit = slot_hit[rx_f] if every and any_hit else slot_hit
+        S = (mean if every else mean[rxs]) + phy.sigma_db * z
+        interference = self._interference(xyz, C, air, act, rxs, rx, cand, u_overlap)
+        if interference is None:
+            sinr = S - phy.noise_dbm
+        else:
+            sinr = S - 10.0 * np.log10(phy.noise_mw + interference)
+        fail = u_err < per_logistic(sinr, sec.sinr_50_db, sec.sinr_slope_db)
+        if any_hit:
+            fail |= hit
+        cause = np.zeros(len(S), dtype=np.int64)
+        bad = where_(fail)
+        if len(bad):
+            alone = per_logistic(S[bad] - phy.noise_dbm, sec.sinr_50_db, sec.sinr_slope_db)
+            per_err = u_err[bad] < alone
+            if any_hit:
+                per_err &= ~hit[bad]
+            cause[bad] = np.where(per_err, PER_ERROR, COLLISION)
+            R = self.layout.R
+            if R == 1:
+                n_per = int(per_err.sum())
+                fails.append(np.array([[n_per, len(bad) - n_per]]))
+            else:
+                r = rep_f[rx_f[bad] if every else rx_f[rxs][bad]] * 2
+                fails.append(
+                    np.bincount(np.where(per_err, r, r + 1), minlength=2 * R).reshape(R, 2)
+                )
+        return ~fail, S, cause
+
+    def _interference(
+        self,
+        xyz: XYZ,
+        C: Contention,
+        air: FloatArray,
+        act: IntArray,
+        rxs: IntArray | None,
+        rx: Rx,
+        cand: tuple[IntArray, IntArray] | None,
+        u_overlap: FloatArray,
+    ) -> FloatArray | None:
+        """Interference (mW) at each reception of ``rxs`` (None: all) from the hidden terminals
+        that overlap its frame in this attempt; None when none does."""
+        if cand is None:
+            return None
+        pf, g = cand
+        f = act[pf]
+        overlap = u_overlap < 1.0 - np.exp(-C.lam[g] * (air[f] + C.tau[g]))
+        if not any_(overlap):
+            return None
+        g, pf = g[overlap], pf[overlap]
+        rx_f, rx_n = rx[0], rx[1]
+        if rxs is None:  # every reception of the frame
+            ptr = rx_f.searchsorted(np.arange(len(air) + 1))
+            f = act[pf]
+            k, at = expand(ptr[f], ptr[f + 1] - ptr[f])
+            g = g[k]
+            n_rx = rx_n[at]
+            m = len(rx_f)
+        else:
+            at = pf
+            n_rx = rx_n[rxs[at]]
+            m = len(rxs)
+        d2 = d2_of(xyz, C.node[g], n_rx)
+        mw = 10.0 ** (self.phy.mean_rss(d2, C.band[g]) / 10.0)
+        total: FloatArray = np.bincount(at, weights=mw, minlength=m).astype(np.float64, copy=False)
+        return total
