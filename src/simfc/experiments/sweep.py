@@ -403,7 +403,7 @@ def _batches(todo: list[RunItem], batch_size: int, workers: int) -> list[list[in
     from simfc.swarm import build_hierarchy
 
     groups = batch_groups([it.scenario for it in todo])
-    size = max(1, min(batch_size, -(-len(todo) // max(1, 4 * workers))))
+    size = max(1, min(batch_size, -(-len(todo) // max(1, 2 * workers))))
     tasks = [g[k : k + size] for g in groups for k in range(0, len(g), size)]
 
     def cost(task: list[int]) -> int:
