@@ -249,32 +249,26 @@ class Comms:
         is_state = np.isin(kind, STATE_KINDS)
         if np.any(is_state):
             d_, s_ = dl.dst[is_state], src[is_state]
-            pos = self.store.lookup(dl.msg_id[is_state], "pos")
-            vel = self.store.lookup(dl.msg_id[is_state], "vel")
-            om = self.store.lookup(dl.msg_id[is_state], "omega")
+            pos = self.store.lookup(dl.msg_id[is_state], "pos").astype(np.float64)
+            vel = self.store.lookup(dl.msg_id[is_state], "vel").astype(np.float64)
+            om = self.store.lookup(dl.msg_id[is_state], "omega").astype(np.float64)
             st = sent_t[is_state]
-            b = self.topo.link_band(s_, d_)
-            f = (self.leader[d_] == s_) & self.has_leader[d_]
-            if np.any(f):
-                self.kn = sensing.update_leader(
-                    self.kn,
-                    self.sc.sensing,
-                    self.sc.flocking.r2_m,
-                    d_[f],
-                    s_[f],
-                    own_est[d_[f]],
-                    pos[f],
-                    vel[f],
-                    om[f],
-                    st[f],
-                    b[f],
-                    t,
-                )
-            nb = ~f
-            if np.any(nb):
-                self.kn = sensing.update_neighbors(
-                    self.kn, d_[nb], s_[nb], pos[nb], vel[nb], st[nb], b[nb]
-                )
+            self.kn, _ = sensing.absorb_states(
+                self.kn,
+                self.sc.sensing,
+                self.sc.flocking.r2_m,
+                self.leader,
+                self.has_leader,
+                d_,
+                s_,
+                own_est,
+                pos,
+                vel,
+                om,
+                st,
+                self.topo.link_band(s_, d_),
+                t,
+            )
 
     def _own_estimate(self, t: float, state: SwarmState) -> FloatArray:
         if self.ideal:

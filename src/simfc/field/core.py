@@ -193,28 +193,23 @@ class AgentCore:
             om = np.array([m.omega for m, s in zip(inbox, is_state, strict=True) if s])
             b = band[is_state]
             own_est = self._rows(own_pos)
-            f = (self.leader_all[d_] == s_) & self.has_leader_all[d_]
-            if np.any(f):
-                self.heard_leader = True
-                self.kn = sensing.update_leader(
-                    self.kn,
-                    self.sc.sensing,
-                    self.sc.flocking.r2_m,
-                    d_[f],
-                    s_[f],
-                    own_est[d_[f]],
-                    pos[f],
-                    vel[f],
-                    om[f],
-                    st[f],
-                    b[f],
-                    t,
-                )
-            nb = ~f
-            if np.any(nb):
-                self.kn = sensing.update_neighbors(
-                    self.kn, d_[nb], s_[nb], pos[nb], vel[nb], st[nb], b[nb]
-                )
+            self.kn, heard = sensing.absorb_states(
+                self.kn,
+                self.sc.sensing,
+                self.sc.flocking.r2_m,
+                self.leader_all,
+                self.has_leader_all,
+                d_,
+                s_,
+                own_est,
+                pos,
+                vel,
+                om,
+                st,
+                b,
+                t,
+            )
+            self.heard_leader = self.heard_leader or heard
         if self.ping is not None:
             for m in inbox:
                 if m.kind == MsgKind.PING_REQUEST:
