@@ -155,7 +155,7 @@ def cmd_show(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from simfc.experiments.reproduce import reproduce
 
-    reproduce(
+    rep = reproduce(
         args.part,
         seeds=args.seeds,
         out=args.out,
@@ -165,7 +165,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         dask_address=args.dask,
         progress=not args.quiet,
         echo=not args.quiet,
+        overrides=args.overrides,
     )
+    if rep.failed:
+        print(
+            f"simfc: {len(rep.failed)} runs failed (first: {rep.failed[0]}); their cells are "
+            "empty; a rerun retries nothing, --set or a fix and a new --out does",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 

@@ -13,7 +13,7 @@ import csv
 import io
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +38,7 @@ class Reproduction:
     wall_s: float
     runs: int
     files: list[Path]
+    failed: list[str] = field(default_factory=list)  # the errors of runs that failed
 
 
 def _fmt(x: Any, digits: int = 2) -> str:
@@ -201,7 +202,9 @@ def reproduce(
             batch_size=BATCH_SIZE,
         )
     with Ledger(out / LEDGER_NAME) as ledger:
-        rows = {row.key: row.metrics_dict() for row in ledger.rows(list(key_of.values()))}
+        ledger_rows = ledger.rows(list(key_of.values()))
+        rows = {row.key: row.metrics_dict() for row in ledger_rows}
+        failed = [row.error or "failed" for row in ledger_rows if row.status == "failed"]
     results: dict[str, dict[str, Any]] = {}
     for k, v in key_of.items():
         m = rows.get(v)
@@ -222,7 +225,9 @@ def reproduce(
     if which in ("figures", "all"):
         files += _figures(out, 1, extra)
     wall = time.perf_counter() - t0
-    rep = Reproduction(tables=tables, claims=found, wall_s=wall, runs=len(items), files=files)
+    rep = Reproduction(
+        tables=tables, claims=found, wall_s=wall, runs=len(items), files=files, failed=failed
+    )
     report = out / "REPORT.md"
     report.write_text(report_markdown(rep, seeds, ctrls, backend, out))
     rep.files.append(report)
