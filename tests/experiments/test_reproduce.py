@@ -103,16 +103,52 @@ def test_bad_reproduce_input_is_one_line(tmp_path: Path) -> None:
 
 def test_set_reaches_every_run_and_failures_exit_1(tmp_path: Path) -> None:
     """``--set`` applies to every run; runs that fail leave empty cells and exit status 1."""
-    ok = subprocess.run([sys.executable, "-m", "simfc.cli", "reproduce", "table2", "--seeds", "1",
-                         "--backend", "ideal", "--set", "scenario.duration_s=5", "--quiet",
-                         "--out", str(tmp_path / "a")], capture_output=True, text=True)
+    ok = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "simfc.cli",
+            "reproduce",
+            "table2",
+            "--seeds",
+            "1",
+            "--backend",
+            "ideal",
+            "--set",
+            "scenario.duration_s=5",
+            "--quiet",
+            "--out",
+            str(tmp_path / "a"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert ok.returncode == 0, ok.stderr
     rows = list(csv.DictReader((tmp_path / "a" / "table2_totals.csv").read_text().splitlines()))
-    assert all(float(r["NAAD_m_per_s_mean"]) * 5.0 == pytest.approx(float(r["NTAD_m_mean"]))
-               for r in rows)  # NAAD = NTAD / 5 s: the runs were 5 s long
-    bad = subprocess.run([sys.executable, "-m", "simfc.cli", "reproduce", "table2", "--seeds",
-                          "1", "--backend", "ideal", "--quiet", "--set",
-                          'trajectory.kind="track"', "--set", 'trajectory.file="missing.csv"',
-                          "--out", str(tmp_path / "b")], capture_output=True, text=True)
+    assert all(
+        float(r["NAAD_m_per_s_mean"]) * 5.0 == pytest.approx(float(r["NTAD_m_mean"])) for r in rows
+    )  # NAAD = NTAD / 5 s: the runs were 5 s long
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "simfc.cli",
+            "reproduce",
+            "table2",
+            "--seeds",
+            "1",
+            "--backend",
+            "ideal",
+            "--quiet",
+            "--set",
+            'trajectory.kind="track"',
+            "--set",
+            'trajectory.file="missing.csv"',
+            "--out",
+            str(tmp_path / "b"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert bad.returncode in (1, 2), bad.stderr
     assert "Traceback" not in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
