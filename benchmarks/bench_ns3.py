@@ -7,24 +7,29 @@
 - leader status: every 5 s (T22) per leader, one broadcast to its followers;
 - beacon: every 1 s per follower, one broadcast to its radio cell (a station's AP and sibling
   stations; the backbone for a layer-1 follower);
-- PingAll (``--no-ping`` turns it off): every UAV pings every other UAV every 1 s (its own
-  phase), and a request is answered, by a unicast reply, in the control period it arrives in.
+- PingAll (``--no-ping`` turns it off), scheduled by :class:`simfc.pingall.PingAll`: at the
+  paper's rate (OMNeT++'s PingApp to every node: one request per UAV per second, to its peers
+  in turn), or with ``--all-pairs`` every UAV pings every peer every second (n - 1 times the
+  load, a stress); a request is answered, by a unicast reply, in the control period it arrives
+  in.
 
-Each UAV's timers have a random phase (fixed seed). Two swarms: the paper's 9 UAVs
-(``swarm.shape = [3, 2]``) and 30 UAVs (``swarm.shape = [3, 9]``). ``wall/sim s`` is the wall
-time of the step loop over the simulated time (ns-3's warm-up and the build are timed apart),
-``RTF`` is simulated over wall time, ``cpu/sim s`` the process's CPU time per simulated second
-(what the figure would be on an otherwise idle machine), ``in step`` the share of the loop spent
-inside ``NS3Network.step`` (the rest is this script's load generator). Targets: 9 UAVs at least
-20x real time, 30 UAVs at least 5x, both with the full PingAll. Peak memory is the process's
-maximum resident set (ns-3 and cppyy included).
+Each UAV's timers have a random phase (fixed seed); every message leaves ``U[0, 2 ms)`` after
+its control tick (``network.send_jitter_s``, as in the simulation loop). Two swarms: the paper's
+9 UAVs (``swarm.shape = [3, 2]``) and 30 UAVs (``swarm.shape = [3, 9]``). ``wall/sim s`` is the
+wall time of the step loop over the simulated time (ns-3's warm-up and the build are timed
+apart), ``RTF`` is simulated over wall time, ``cpu/sim s`` the process's CPU time per simulated
+second (what the figure would be on an otherwise idle machine), ``in step`` the share of the
+loop spent inside ``NS3Network.step`` (the rest is this script's load generator). Targets: 9
+UAVs at least 20x real time, 30 UAVs at least 5x, both with PingAll at the paper's rate. Peak
+memory is the process's maximum resident set (ns-3 and cppyy included).
 
 Usage::
 
     python benchmarks/bench_ns3.py               # 9 and 30 UAVs, 60 s each, with PingAll
     python benchmarks/bench_ns3.py --quick       # 20 s each
     python benchmarks/bench_ns3.py --no-ping --duration 120
-    python benchmarks/bench_ns3.py --sizes 30 --ping-peers 5   # pingall.peers = 5
+    python benchmarks/bench_ns3.py --all-pairs   # every UAV pings every peer every second
+    python benchmarks/bench_ns3.py --sizes 30 --ping-peers 5   # all-pairs to 5 peers per UAV
 
 Exit status 0 when every target that was measured is met, 1 otherwise.
 """
@@ -49,7 +54,9 @@ import numpy as np  # noqa: E402
 
 from simfc import scenario as sc  # noqa: E402
 from simfc.network.base import Deliveries, MsgKind, Transmissions  # noqa: E402
+from simfc.pingall import PingAll  # noqa: E402
 from simfc.rng import stream  # noqa: E402
+from simfc.scenario import PingAllSection  # noqa: E402
 from simfc.simulation import build_world, initial_state  # noqa: E402
 
 T0_S = 0.1
@@ -94,6 +101,7 @@ class Load:
         ping: bool,
         rng: np.random.Generator,
         peers: int | None = None,
+        all_pairs: bool = False,
     ) -> None:
         n = len(parent)
         self.n = n
@@ -111,18 +119,17 @@ class Load:
         self.ping = ping
         self.phase_status = rng.random(n) * STATUS_S
         self.phase_beacon = rng.random(n) * BEACON_S
-        self.phase_ping = rng.random(n) * PING_S
         self.next_id = 0
         self.replies: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        if peers is None or peers >= n - 1:  # every other UAV (the paper)
-            a, b = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-            keep = a != b
-            self.ping_a, self.ping_b = a[keep].ravel(), b[keep].ravel()
-        else:  # a fixed random sample of peers per UAV (pingall.peers)
-            self.ping_a = np.repeat(np.arange(n), peers)
-            self.ping_b = np.concatenate(
-                [rng.choice(np.delete(np.arange(n), i), peers, replace=False) for i in range(n)]
-            )
+        # PingAll's own schedule (simfc.pingall): round-robin (the paper's OMNeT++ PingApp, one
+        # request per UAV per second) or all-pairs (every peer every second, or k of them)
+        section = PingAllSection(
+            start_s=0.0,
+            interval_s=PING_S,
+            pattern="all-pairs" if all_pairs or peers else "round-robin",
+            peers=peers,
+        )
+        self.pingall = PingAll.start(section, n, rng)
 
     @staticmethod
     def _fires(t: float, phase: np.ndarray, period: float) -> np.ndarray:
@@ -210,9 +217,7 @@ class Load:
                     )
                 )
             self.replies = []
-            fire = self._fires(t, self.phase_ping, PING_S)
-            sel = fire[self.ping_a]
-            a, b = self.ping_a[sel], self.ping_b[sel]
+            a, b = self.pingall.requests(t)
             if len(a):
                 parts.append(
                     self._table(
@@ -234,7 +239,14 @@ class Load:
             self.replies.append((src[req], d.dst[req], d.t_arrive[req]))
 
 
-def run(n: int, duration_s: float, ping: bool, seed: int = 1, peers: int | None = None) -> Result:
+def run(
+    n: int,
+    duration_s: float,
+    ping: bool,
+    seed: int = 1,
+    peers: int | None = None,
+    all_pairs: bool = False,
+) -> Result:
     from simfc.network.ns3 import NS3Network
 
     scenario = sc.load("line", [f"swarm.shape={SIZES[n]}", f"scenario.seed={seed}"])
@@ -243,9 +255,16 @@ def run(n: int, duration_s: float, ping: bool, seed: int = 1, peers: int | None 
     parent = world.hierarchy.parent
     heading = np.array([1.0, 0.0, 0.0])
     t_build = time.perf_counter()
-    net = NS3Network(scenario, world.hierarchy, stream(seed, "channel"))
+    net = NS3Network(
+        scenario,
+        world.hierarchy,
+        stream(seed, "channel"),
+        send_jitter_s=scenario.network.send_jitter_s,  # as the simulation loop does
+    )
     build_s = time.perf_counter() - t_build
-    load = Load(parent, world.hierarchy.layer == 1, ping, np.random.default_rng(seed), peers)
+    load = Load(
+        parent, world.hierarchy.layer == 1, ping, np.random.default_rng(seed), peers, all_pairs
+    )
     offered = {k.name.lower(): 0 for k in MsgKind}
     delivered = {k.name.lower(): 0 for k in MsgKind}
     # msg_id -> kind and sender (ids are consecutive from 0)
@@ -307,7 +326,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-ping", action="store_true", help="control traffic only")
     parser.add_argument("--sizes", type=int, nargs="+", default=None, choices=sorted(SIZES))
     parser.add_argument(
-        "--ping-peers", type=int, default=None, help="ping K random peers per UAV, not all"
+        "--ping-peers", type=int, default=None, help="all-pairs, to K random peers per UAV"
+    )
+    parser.add_argument(
+        "--all-pairs",
+        action="store_true",
+        help="every UAV pings every peer every second (n - 1 times the paper's rate)",
     )
     args = parser.parse_args(argv)
     duration = args.duration or (20.0 if args.quick else 60.0)
@@ -323,6 +347,8 @@ def main(argv: list[str] | None = None) -> int:
         f"line formation at {SPEED_MPS:g} m/s, T0 = {T0_S:g} s, {duration:g} s per swarm; "
         f"status every {STATUS_S:g} s, beacon every {BEACON_S:g} s"
         + (f", PingAll every {PING_S:g} s" if ping else ", no PingAll")
+        + (" round-robin" if ping and not (args.all_pairs or args.ping_peers) else "")
+        + (" to every peer" if ping and args.all_pairs and not args.ping_peers else "")
         + (f" to {args.ping_peers} peers per UAV" if ping and args.ping_peers else "")
     )
     print(f"import of ns-3 and the bindings: {import_s:.1f} s")
@@ -335,7 +361,7 @@ def main(argv: list[str] | None = None) -> int:
     print("-" * len(header))
     ok = True
     for n in sizes:
-        r = run(n, duration, ping, peers=args.ping_peers)
+        r = run(n, duration, ping, peers=args.ping_peers, all_pairs=args.all_pairs)
         print(
             f"{r.n:>5} {r.build_s:>8.2f} {r.warmup_wall_s:>10.3f} {r.wall_s:>8.2f} "
             f"{r.wall_per_sim_s * 1e3:>8.1f} ms {r.rtf:>6.1f}x "
@@ -345,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{_ratio(r, 'ping_reply'):>7} {r.routing_packets:>8}",
             flush=True,
         )
-        if ping and not args.ping_peers:
+        if ping and not (args.ping_peers or args.all_pairs):
             met = r.rtf >= TARGET_RTF[n]
             ok &= met
             print(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 import pytest
 
@@ -14,11 +16,15 @@ from simfc.simulation import simulate, simulate_batch, simulate_many
 class VoidNetwork:
     """A backend that loses everything (a test double)."""
 
+    waits: ClassVar[list[np.ndarray]] = []  # each message's departure after its tick (s)
+
     def __init__(self, *args: object) -> None:
         self.offered = 0
+        VoidNetwork.waits = []
 
     def step(self, t: float, dt: float, pos: np.ndarray, tx: Transmissions) -> Deliveries:
         self.offered += len(tx.rx_msg)
+        VoidNetwork.waits.append(tx.t_sent - t)
         return Deliveries()
 
     def stats(self) -> dict[str, int]:
@@ -95,12 +101,35 @@ def test_acm_counts_the_protocol_messages(make_scenario) -> None:  # type: ignor
 def test_pingall_counts_with_ideal_and_void_networks(make_scenario) -> None:  # type: ignore[no-untyped-def]
     ok = simulate(make_scenario("network.backend=ideal", "pingall.start_s=0")).metrics
     n = ok["n_uavs"]
-    # 10 s, pings judged up to end - timeout: each UAV does 9 or 10 rounds of n - 1 pings
-    assert n * (n - 1) * 8 <= ok["pings_sent"] <= n * (n - 1) * 10
+    # 10 s, pings judged up to end - timeout: each UAV does 9 or 10 rounds of one ping
+    assert n * 8 <= ok["pings_sent"] <= n * 10
     assert ok["NLP"] == 0 and ok["pings_ok"] == ok["pings_sent"]
+    every = simulate(
+        make_scenario("network.backend=ideal", "pingall.start_s=0", 'pingall.pattern="all-pairs"')
+    ).metrics
+    assert n * (n - 1) * 8 <= every["pings_sent"] <= n * (n - 1) * 10
+    assert every["NLP"] == 0
     lost = simulate(make_scenario("network.backend=void", "pingall.start_s=0")).metrics
     assert lost["NLP"] == lost["pings_sent"] > 0
     assert lost["network"]["offered"] > 0
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.002, 0.03])
+def test_messages_leave_their_uav_within_the_send_jitter(make_scenario, jitter: float) -> None:  # type: ignore[no-untyped-def]
+    simulate(
+        make_scenario(
+            "network.backend=void", "pingall.start_s=0", f"network.send_jitter_s={jitter}"
+        )
+    )
+    waits = np.concatenate(VoidNetwork.waits)
+    replies = waits[waits > 0.1]  # none: a void network answers no ping
+    assert len(waits) > 100 and len(replies) == 0
+    if jitter == 0:
+        assert np.all(waits == 0)
+    else:  # U[0, jitter): inside, and spread over it (a Kolmogorov-Smirnov distance)
+        assert np.all((waits >= 0) & (waits < jitter))
+        u = np.sort(waits) / jitter
+        assert np.max(np.abs(u - (np.arange(len(u)) + 0.5) / len(u))) < 0.1
 
 
 def test_silent_leader_means_hold(make_scenario) -> None:  # type: ignore[no-untyped-def]
@@ -184,6 +213,7 @@ def test_more_offered_load_means_more_collisions_and_lost_pings() -> None:
                 "line",
                 [
                     "swarm.shape=[3,9]",
+                    'pingall.pattern="all-pairs"',
                     f"pingall.interval_s={interval}",
                     "pingall.start_s=2",
                     "scenario.duration_s=12",

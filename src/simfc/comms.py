@@ -167,6 +167,8 @@ class Comms:
             if sc.pingall.enabled and max(sizes) > 1
             else None
         )
+        self.jitter_s = sc.network.send_jitter_s
+        self._host = [stream(s.scenario.seed, "host") for s in scenarios]
         self.pending = Deliveries()
         self.radius = spec.neighbor_radius(FlockingParams.from_section(sc.flocking))
         self.threat_i = np.zeros(0, dtype=np.int64)
@@ -448,10 +450,23 @@ class Comms:
         if self.ping is not None:
             parts.extend(self._pings(t, pay))
         tx = Transmissions.concat(parts)
+        if self.jitter_s > 0 and tx.m:
+            tx = replace(tx, t_sent=tx.t_sent + self._departure_jitter(tx.src))
         for k in np.unique(tx.kind).tolist():
             rows = tx.kind[tx.rx_msg] == k
             self._count(self.offered, k, tx.rx_dst[rows])
         self.pending = self._network(t, state.pos, tx)
+
+    def _departure_jitter(self, src: IntArray) -> FloatArray:
+        """Each message's wait on its host, from its run's generator (in message order)."""
+        if self.R == 1:
+            return self._host[0].random(len(src)) * self.jitter_s
+        out = np.empty(len(src))
+        run = self.rep[src]
+        for r in np.unique(run).tolist():
+            rows = np.flatnonzero(run == r)
+            out[rows] = self._host[r].random(len(rows)) * self.jitter_s
+        return out
 
     def _network(self, t: float, pos: FloatArray, tx: Transmissions) -> Deliveries:
         T0 = self.sc.timing.T0_s

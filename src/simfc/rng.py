@@ -10,7 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 
-STREAMS = {"init": 1, "wind": 2, "gnss": 3, "rss": 4, "channel": 5, "protocol": 6, "ping": 7}
+STREAMS = {
+    "init": 1,
+    "wind": 2,
+    "gnss": 3,
+    "rss": 4,
+    "channel": 5,
+    "protocol": 6,
+    "ping": 7,
+    "host": 8,  # departure jitter of messages (network.send_jitter_s)
+}
 
 
 def stream(seed: int, name: str, replica: int = 0) -> np.random.Generator:

@@ -299,29 +299,48 @@ class ChannelSection(_Model):
     interference_floor_dbm: float = -95.0  # weaker interferers are ignored (= noise floor)
     interference_margin_db: NonNegFloat = 10.0  # ... and those this far below what could hurt
     topology_hold_s: PositiveFloat = 15.0  # OLSR TOP_HOLD_TIME = 3 x TC_INTERVAL
+    # frames that join idle interfaces in the same slot go out together, without backoff
+    synchronous_starts: bool = True
 
 
 class NetworkSection(_Model):
-    """``[network]``: which backend carries the messages (``ideal``, ``channel``, ``ns3``)."""
+    """``[network]``: which backend carries the messages (``ideal``, ``channel``, ``ns3``).
+
+    ``send_jitter_s``: a message leaves its UAV ``U[0, send_jitter_s)`` after the control tick
+    that made it (the UAVs' flight computers are not in lock-step; 0: every message of a period
+    leaves at its start). Every backend gets the same departure times.
+    """
 
     backend: str = "channel"
+    send_jitter_s: NonNegFloat = 0.002
     channel: ChannelSection = ChannelSection()
 
 
 class PingAllSection(_Model):
-    """``[pingall]``: every UAV pings every other UAV every ``interval_s`` (Sec. V-A).
+    """``[pingall]``: every UAV pings all the others (Sec. V-A), NLP counts the losses.
 
-    A ping is lost when the request or the reply is lost, or the reply is not back within
-    ``timeout_s``. ``enabled = false`` turns the application off. ``peers``: every other UAV
-    (unset, the paper), or k random peers per UAV (for big swarms). Pings start after
-    ``start_s`` (10 s: routing has converged, as in any measurement after a warm-up).
+    ``pattern``: ``"round-robin"`` (the paper's OMNeT++ PingApp with ``destAddr = "*"``: each
+    UAV sends one echo request every ``interval_s``, to its peers in turn, so over n - 1
+    intervals it has pinged every other UAV) or ``"all-pairs"`` (each UAV pings every peer every
+    ``interval_s``: n - 1 times the load, a stress test). ``peers`` (all-pairs only): ping k
+    random peers per UAV instead of all, for big swarms. A ping is lost when the request or the
+    reply is lost, or the reply is not back within ``timeout_s``. ``enabled = false`` turns the
+    application off. Pings start after ``start_s`` (10 s: routing has converged, as in any
+    measurement after a warm-up).
     """
 
     enabled: bool = True
+    pattern: Literal["round-robin", "all-pairs"] = "round-robin"
     peers: Annotated[int, Field(ge=1)] | None = None
     interval_s: PositiveFloat = 1.0
     timeout_s: PositiveFloat = 1.0
     start_s: NonNegFloat = 10.0
+
+    @model_validator(mode="after")
+    def _peers_with_all_pairs(self) -> PingAllSection:
+        if self.peers is not None and self.pattern != "all-pairs":
+            raise ValueError('peers is only used with pattern = "all-pairs"')
+        return self
 
 
 class MetricsSection(_Model):

@@ -110,6 +110,14 @@ class Runner:
         parts = [d.msg_id for d in self.got if d.d]
         return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
 
+    def delivered_pairs(self) -> set[tuple[int, int]]:
+        """The (msg_id, receiver) pairs delivered so far."""
+        return {
+            (int(m), int(d))
+            for dl in self.got
+            for m, d in zip(dl.msg_id.tolist(), dl.dst.tolist(), strict=True)
+        }
+
     def stats(self) -> dict[str, Any]:
         return self.net.stats()
 

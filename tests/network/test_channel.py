@@ -429,3 +429,40 @@ def test_a_broadcast_nobody_is_meant_to_hear_still_takes_airtime() -> None:
     phy = Phy.build(CH, RSS)
     want = 10 * phy.airtime(np.array([1000]), 6e6)[0] / T0
     assert st["channel_airtime_fraction"]["36"] == pytest.approx(want, rel=1e-6)
+
+
+def test_frames_that_start_in_the_same_slot_collide_and_their_senders_are_deaf() -> None:
+    """Backbone UAVs 0, 1, 2 in a row (50 m apart, all in carrier-sense range). 0 and 2
+    broadcast to everyone at the same instant: on an idle medium neither backs off, so 1 hears
+    two equal signals (lost) and 0 and 2 are transmitting while the other's frame goes by (half
+    duplex). A slot apart or more, the later one defers and all four receptions succeed; with
+    ``synchronous_starts = false`` the model spreads them like any other load."""
+
+    def run(gap_s: float, **channel: object) -> tuple[float, float]:
+        s, h = backbone(3, dict(channel))
+        r = Runner(s, h, seed=4)
+        pos = line_positions([0.0, 50.0, 100.0])
+        r.idle(pos, 0.5)
+        ids: list[int] = []
+        for _ in range(20):
+            tx = messages(r.t, [0, 2], [[1, 2], [0, 1]], broadcast=True, first_id=r.next_id,
+                          spread=False)  # fmt: skip
+            tx.t_sent[1] += gap_s
+            ids += tx.msg_id.tolist()
+            r.next_id += tx.m
+            r.step(pos, tx)
+        r.idle(pos, 0.2)
+        got = r.delivered_pairs()
+        want = [(i, d) for i in ids for d in ((1, 2) if i % 2 == ids[0] % 2 else (0, 1))]
+        deaf = [w for w in want if w[1] != 1]  # 0 hears 2 and 2 hears 0 while sending
+        return float(np.mean([w in got for w in want])), float(np.mean([w in got for w in deaf]))
+
+    together, deaf = run(0.0)
+    assert deaf == 0.0
+    assert together < 0.05  # 1 decodes one of two equal signals only on a lucky fade
+    apart, _ = run(1e-3)
+    assert apart > 0.95
+    slot_later, _ = run(CH.slot_us * 1.01e-6)
+    assert slot_later > 0.95
+    spread, _ = run(0.0, synchronous_starts=False)
+    assert spread > 0.9

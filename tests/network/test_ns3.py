@@ -31,6 +31,9 @@ from .conformance import check_backend
 pytestmark = pytest.mark.ns3
 
 T0 = 0.1
+# these tests hand the backend a period's messages at one instant, as the loop does before its
+# departure jitter (network.send_jitter_s): the backend applies the same jitter itself
+HOST_JITTER_S = 2e-3
 
 
 @pytest.fixture(scope="module")
@@ -144,6 +147,7 @@ def _run(
 ) -> tuple[list[Transmissions], list[Deliveries], list[float], dict[str, Any]]:
     txs, dls, ts = [], [], []
     vel = np.zeros(3) if velocity is None else velocity
+    kw.setdefault("send_jitter_s", HOST_JITTER_S)
     with ns3mod.NS3Network(s, h, np.random.default_rng(s.scenario.seed), **kw) as net:
         for _ in range(steps):
             t, tx = next(load)
@@ -236,7 +240,7 @@ def test_a_link_broken_by_distance_stops_deliveries_and_comes_back(ns3mod: Any) 
     ids = _Ids()
     got: dict[str, int] = {"near": 0, "far": 0, "back": 0}
     offered = dict.fromkeys(got, 0)
-    with ns3mod.NS3Network(s, h, np.random.default_rng(0)) as net:
+    with ns3mod.NS3Network(s, h, np.random.default_rng(0), send_jitter_s=HOST_JITTER_S) as net:
         for k in range(300):
             t = k * T0
             phase = "near" if t < 10 else ("far" if t < 20 else "back")
@@ -277,7 +281,9 @@ def test_olsr_routes_over_two_backbone_hops_after_the_warmup_not_before(ns3mod: 
     def ping(warmup_s: float) -> tuple[Deliveries, dict[str, Any], list[int]]:
         ids = _Ids()
         out = []
-        with ns3mod.NS3Network(s, h, np.random.default_rng(0), warmup_s=warmup_s) as net:
+        with ns3mod.NS3Network(
+            s, h, np.random.default_rng(0), warmup_s=warmup_s, send_jitter_s=HOST_JITTER_S
+        ) as net:
             out.append(
                 net.step(0.0, T0, pos, _unicasts(ids, 0.0, [0, 2], [2, 0], MsgKind.PING_REQUEST))
             )
@@ -303,7 +309,7 @@ def test_broadcasts_reach_the_cluster_through_the_ap(ns3mod: Any) -> None:
     L11, F11, F12 = h.index("L11"), h.index("F11"), h.index("F12")
     L12, L13 = h.index("L12"), h.index("L13")
     out = []
-    with ns3mod.NS3Network(s, h, np.random.default_rng(0)) as net:
+    with ns3mod.NS3Network(s, h, np.random.default_rng(0), send_jitter_s=HOST_JITTER_S) as net:
         tx = Transmissions.concat(
             [
                 # the root's status: its followers on its AP, L12 and L13 on the backbone
@@ -348,7 +354,7 @@ def test_a_deeper_hierarchy_is_routed_across_the_backbone(ns3mod: Any) -> None:
     pairs = [(a, b), (b, a), (a, h.index("L12")), (h.index("F11"), b), (a, h.index("F11"))]
     src, dst = zip(*pairs, strict=True)
     out = []
-    with ns3mod.NS3Network(s, h, np.random.default_rng(0)) as net:
+    with ns3mod.NS3Network(s, h, np.random.default_rng(0), send_jitter_s=HOST_JITTER_S) as net:
         out.append(net.step(0.0, T0, pos, _unicasts(ids, 0.0, src, dst, MsgKind.PING_REQUEST)))
         for k in range(1, 5):
             out.append(net.step(k * T0, T0, pos, Transmissions()))
@@ -363,7 +369,7 @@ def test_a_deeper_hierarchy_is_routed_across_the_backbone(ns3mod: Any) -> None:
 def test_a_message_to_oneself_is_delivered_at_once(ns3mod: Any) -> None:
     s, h, pos = _line9()
     ids = _Ids()
-    with ns3mod.NS3Network(s, h, np.random.default_rng(0)) as net:
+    with ns3mod.NS3Network(s, h, np.random.default_rng(0), send_jitter_s=HOST_JITTER_S) as net:
         d = net.step(0.0, T0, pos, _unicasts(ids, 0.03, 4, 4, MsgKind.LOCATION))
     assert d.msg_id.tolist() == [0] and d.dst.tolist() == [4] and d.hop_src.tolist() == [4]
     assert d.t_arrive.tolist() == [0.03] and np.isfinite(d.rss_dbm).all()
@@ -455,9 +461,11 @@ def test_a_run_is_the_same_in_fresh_processes() -> None:
 def test_stats_close_and_one_network_at_a_time(ns3mod: Any) -> None:
     s, h, pos = _line9()
     ids = _Ids()
-    first = ns3mod.NS3Network(s, h, np.random.default_rng(0))
+    first = ns3mod.NS3Network(s, h, np.random.default_rng(0), send_jitter_s=HOST_JITTER_S)
     first.step(0.0, T0, pos, _unicasts(ids, 0.0, 3, 8, MsgKind.PING_REQUEST))
-    second = ns3mod.NS3Network(s, h, np.random.default_rng(0))  # closes the first
+    second = ns3mod.NS3Network(
+        s, h, np.random.default_rng(0), send_jitter_s=HOST_JITTER_S
+    )  # closes the first
     with pytest.raises(RuntimeError, match="closed"):
         first.step(T0, T0, pos, Transmissions())
     assert first.stats()["requested"]["ping_request"] == 1  # kept from before the close
@@ -471,7 +479,7 @@ def test_stats_close_and_one_network_at_a_time(ns3mod: Any) -> None:
     second.close()  # twice is fine
     with (
         pytest.raises(ValueError, match="pos"),
-        ns3mod.NS3Network(s, h, np.random.default_rng(0)) as net,
+        ns3mod.NS3Network(s, h, np.random.default_rng(0), send_jitter_s=HOST_JITTER_S) as net,
     ):
         net.step(0.0, T0, pos[:3], Transmissions())
 

@@ -71,7 +71,7 @@ NS3_VERSION = "3.44"
 PORT = 5005  # the UDP port of simfc's messages (OLSR uses 698)
 EXPIRE_S = 30.0  # a reception not arrived this long after its send is counted lost
 MAX_SPEED_MPS = 200.0  # a faster implied velocity is a jump (a test moving a UAV): speed 0
-SEND_JITTER_S = 2e-3  # each send waits U[0, this): the UAVs' hosts are not in lock-step
+SEND_JITTER_S = 0.0  # extra wait per send, U[0, this) (the loop jitters: network.send_jitter_s)
 ARP_DEAD_S = 1.0  # a failed ARP resolution is retried after this (ns-3's default is 100 s)
 WARMUP_TC = 3.0  # default warm-up: 3 TC intervals ...
 WARMUP_HELLO = 2.0  # ... plus 2 HELLO intervals
@@ -328,9 +328,10 @@ class NS3Network:
             the seed (``SetSeed``) is the scenario's.
         warmup_s: ns-3 time run before the swarm's time 0 (``None``: :func:`default_warmup_s`).
         send_jitter_s: each packet leaves its host ``U[0, send_jitter_s)`` after ``t_sent``
-            (drawn from ``rng``): the simulator hands over a period's messages at one instant,
-            real hosts do not, and 802.11 stations that start sending at the same instant on
-            an idle medium always collide.
+            (drawn from ``rng``; default 0). The simulation loop already hands over departure
+            times with the scenario's ``network.send_jitter_s``; this is for drivers that
+            hand over a period's messages at one instant (802.11 stations that start sending
+            at the same instant on an idle medium always collide).
     """
 
     def __init__(

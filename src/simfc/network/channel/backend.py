@@ -18,7 +18,15 @@ import numpy as np
 
 from simfc.network.base import Deliveries, FloatArray, IntArray, Transmissions
 from simfc.network.channel.frames import FrameSource
-from simfc.network.channel.mac import XYZ, Contention, Timeline, contention, d2_of, schedule
+from simfc.network.channel.mac import (
+    XYZ,
+    Contention,
+    Timeline,
+    contention,
+    d2_of,
+    schedule,
+    synchronous_starts,
+)
 from simfc.network.channel.phy import AirTable, BoolArray, Phy
 from simfc.network.channel.radio import Radio, Rx
 from simfc.network.channel.replicas import Layout, Streams, combined_hierarchy
@@ -246,7 +254,12 @@ class ChannelNetwork(FrameSource):
         q = C.key.searchsorted(key)
         air = F.air
         rep_f = self._run(F.src)
-        res = self.radio.transmit(self._xyz, rep_f, q, C, rx, air)
+        sync = (
+            synchronous_starts(C, q, key, F.ready, F.seq, tl.busy0, tl.t, phy.slot)
+            if self.section.synchronous_starts and not hops_only
+            else None
+        )
+        res = self.radio.transmit(self._xyz, rep_f, q, C, rx, air, sync)
         attempts, ok, rss, cause = res.attempts, res.ok, res.rss, res.cause
         if res.fails is not None:
             cn.attempt_fail += res.fails

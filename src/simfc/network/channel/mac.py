@@ -74,6 +74,8 @@ class Contention:
     band: IntArray
     h_ptr: IntArray  # hidden interferers of interface k: h_idx[h_ptr[k]:h_ptr[k + 1]]
     h_idx: IntArray
+    n_ptr: IntArray  # carrier-sense neighbours of interface k: n_idx[n_ptr[k]:n_ptr[k + 1]]
+    n_idx: IntArray
 
 
 def _small_pairs(
@@ -104,7 +106,7 @@ def contention(
 ) -> Contention:
     """Contention of the interfaces ``key`` offering frames of ``access_s`` seconds each
     (DIFS, mean backoff, frame and ACK; ``air_s`` the frame alone) ``weight`` times, whose
-    weakest signal is ``s_min`` (dBm)."""
+    weakest signal is ``s_min`` (dBm), within the period ``dt``."""
     o = key.argsort(kind="stable")  # np.unique(key, return_inverse=True), cheaper
     ks = key[o]
     first = first_of_runs(ks)
@@ -172,6 +174,8 @@ def contention(
     n_b = around(np.minimum(1.0, u / a_))
     p_slot: FloatArray = 1.0 - np.power(1.0 - 2.0 / (sec.cw_min + 2.0), n_b)
     o = hi_.argsort(kind="stable")
+    na, nb = np.concatenate((ci, cj)), np.concatenate((cj, ci))
+    on = na.argsort(kind="stable")
     return Contention(
         key=uk,
         a=a_,
@@ -183,7 +187,58 @@ def contention(
         band=band,
         h_ptr=hi_[o].searchsorted(np.arange(nq + 1)),
         h_idx=hj[o],
+        n_ptr=na[on].searchsorted(np.arange(nq + 1)),
+        n_idx=nb[on],
     )
+
+
+def synchronous_starts(
+    C: Contention,
+    q: IntArray,
+    key: IntArray,
+    ready: FloatArray,
+    seq: IntArray,
+    busy0: FloatArray,
+    t: float,
+    window: float,
+) -> tuple[IntArray, IntArray]:
+    """Frames that start on the air at the same instant, as pairs ``(f, g)`` of frame rows
+    (both directions): ``g``'s signal overlaps the whole of ``f``'s first attempt.
+
+    802.11 lets a frame that joins an idle interface (its backoff long expired) go out after
+    DIFS without a backoff. Periodic messages leave at the control-period boundary, so such
+    frames of interfaces near each other (carrier-sense neighbours or hidden candidates, rows
+    ``q`` of ``C``) that are ready within ``window`` (one slot: neither can sense the other in
+    time) all start together: none defers, each is interference to the others' receivers, and a
+    receiver that is one of them is transmitting (half duplex). Only each interface's first
+    frame of the period counts, and only when the interface is idle (``busy0``, the finish of
+    its last frame, no later than the frame's ``ready``, itself in the period, ``>= t``); the
+    mean-field contention above spreads the rest of the period's load.
+    """
+    o = np.lexsort((seq, ready, key))
+    first = o[first_of_runs(key[o])]
+    idle = (ready[first] >= t) & (busy0[key[first]] <= ready[first])
+    f = first[idle]
+    if len(f) < 2:
+        return EMPTY, EMPTY
+    row_frame = np.full(len(C.key), -1, dtype=np.int64)
+    row_frame[q[f]] = f
+    qf = q[f]
+    parts_f, parts_g = [EMPTY], [EMPTY]
+    for ptr, idx in ((C.n_ptr, C.n_idx), (C.h_ptr, C.h_idx)):
+        lo = ptr[qf]
+        k, at = expand(lo, ptr[qf + 1] - lo)
+        if len(k):
+            g = row_frame[idx[at]]
+            keep = g >= 0
+            parts_f.append(f[k[keep]])
+            parts_g.append(g[keep])
+    pf, pg = np.concatenate(parts_f), np.concatenate(parts_g)
+    near = np.abs(ready[pf] - ready[pg]) < window
+    pf, pg = pf[near], pg[near]
+    # a hidden candidate may hit f's receivers but f not g's: keep each direction once
+    pair = np.unique(np.stack((pf, pg), axis=1), axis=0) if len(pf) else np.zeros((0, 2), np.int64)
+    return pair[:, 0].astype(np.int64), pair[:, 1].astype(np.int64)
 
 
 class Timeline:

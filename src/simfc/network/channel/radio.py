@@ -60,9 +60,12 @@ class Radio:
         C: Contention,
         rx: Rx,
         air: FloatArray,
+        sync: tuple[IntArray, IntArray] | None = None,
     ) -> Outcome:
         """Every attempt of the frames (sorted by run; ``rep_f`` their runs, ``q`` their rows
-        in ``C``) at their receptions ``rx``."""
+        in ``C``) at their receptions ``rx``; ``sync``: the pairs ``(f, g)`` of frames that
+        start together (:func:`~simfc.network.channel.mac.synchronous_starts`), whose first
+        attempts overlap for certain."""
         phy, sec, lay = self.phy, self.sec, self.layout
         rx_f, _, rx_r, _ = rx
         nf = len(rep_f)
@@ -75,7 +78,11 @@ class Radio:
         c_h = lay.counts(rep_f, cand[0]) if cand is not None else [0] * lay.R
         bo, *draws = self.streams.attempt(c_f, c_rx, c_h, sec.cw_min + 1)
         backoff = bo * phy.slot
-        ok, rss, cause = self._attempt(xyz, rep_f, q, C, rx, air, act, None, cand, draws, fails)
+        if sync is not None and not len(sync[0]):
+            sync = None
+        ok, rss, cause = self._attempt(
+            xyz, rep_f, q, C, rx, air, act, None, cand, draws, fails, sync
+        )
         pend = where_((rx_r < 0) & ~ok)  # unicast hops (one reception each) to retry
         for k in range(1, sec.retry_limit + 1):
             if not len(pend):
@@ -120,9 +127,11 @@ class Radio:
         cand: tuple[IntArray, IntArray] | None,
         draws: list[FloatArray],
         fails: list[IntArray],
+        sync: tuple[IntArray, IntArray] | None = None,
     ) -> tuple[BoolArray, FloatArray, IntArray]:
         """One attempt of frames ``act`` at receptions ``rxs``, one per frame, aligned (None:
-        every frame, at all its receptions)."""
+        every frame, at all its receptions); ``sync`` (first attempts only, ``rxs`` None):
+        frame pairs that overlap for certain."""
         phy, sec = self.phy, self.sec
         u_slot, z, u_overlap, u_err = draws
         rx_f, _, _, mean = rx
@@ -131,7 +140,13 @@ class Radio:
         any_hit = any_(slot_hit)
         hit = slot_hit[rx_f] if every and any_hit else slot_hit
         S = (mean if every else mean[rxs]) + phy.sigma_db * z
-        interference = self._interference(xyz, C, air, act, rxs, rx, cand, u_overlap)
+        sync_mw, deaf = self._synchronous(xyz, q, C, rx, len(air), sync) if sync else (None, None)
+        if deaf is not None and any_(deaf):  # every reception (first attempts)
+            hit = hit | deaf if any_hit else deaf
+            any_hit = True
+        interference = self._interference(xyz, C, air, act, rxs, rx, cand, u_overlap, q, sync)
+        if sync_mw is not None:
+            interference = sync_mw if interference is None else interference + sync_mw
         if interference is None:
             sinr = S - phy.noise_dbm
         else:
@@ -168,14 +183,20 @@ class Radio:
         rx: Rx,
         cand: tuple[IntArray, IntArray] | None,
         u_overlap: FloatArray,
+        q: IntArray | None = None,
+        sync: tuple[IntArray, IntArray] | None = None,
     ) -> FloatArray | None:
         """Interference (mW) at each reception of ``rxs`` (None: all) from the hidden terminals
-        that overlap its frame in this attempt; None when none does."""
+        that overlap its frame in this attempt (a synchronous partner, ``sync``, counted apart);
+        None when none does."""
         if cand is None:
             return None
         pf, g = cand
         f = act[pf]
         overlap = u_overlap < 1.0 - np.exp(-C.lam[g] * (air[f] + C.tau[g]))
+        if sync is not None and q is not None:
+            nq = len(C.key)
+            overlap &= ~np.isin(f * nq + g, sync[0] * nq + q[sync[1]])
         if not any_(overlap):
             return None
         g, pf = g[overlap], pf[overlap]
@@ -195,3 +216,28 @@ class Radio:
         mw = 10.0 ** (self.phy.mean_rss(d2, C.band[g]) / 10.0)
         total: FloatArray = np.bincount(at, weights=mw, minlength=m).astype(np.float64, copy=False)
         return total
+
+    def _synchronous(
+        self,
+        xyz: XYZ,
+        q: IntArray,
+        C: Contention,
+        rx: Rx,
+        nf: int,
+        sync: tuple[IntArray, IntArray],
+    ) -> tuple[FloatArray, BoolArray]:
+        """At every reception: the power (mW) of the frames that start with its frame, and
+        whether its receiver is one of their transmitters (deaf while it sends)."""
+        rx_f, rx_n = rx[0], rx[1]
+        sf, sg = sync
+        ptr = rx_f.searchsorted(np.arange(nf + 1))
+        k, at = expand(ptr[sf], ptr[sf + 1] - ptr[sf])
+        g = q[sg[k]]
+        n_rx = rx_n[at]
+        mw = 10.0 ** (self.phy.mean_rss(d2_of(xyz, C.node[g], n_rx), C.band[g]) / 10.0)
+        own = C.node[g] == n_rx
+        m = len(rx_f)
+        total = np.bincount(at, weights=np.where(own, 0.0, mw), minlength=m)
+        deaf = np.zeros(m, dtype=bool)
+        deaf[at[own]] = True
+        return total.astype(np.float64, copy=False), deaf
