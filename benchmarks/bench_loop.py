@@ -57,8 +57,8 @@ CORE_OVERRIDES = ("sensing.mode=ideal", "network.backend=ideal", "pingall.enable
 MODES = {
     "core": (CORE_OVERRIDES, 2_000_000.0),
     "full": (("pingall.enabled=false",), 500_000.0),
-    # PingAll on: every UAV pings 2 random peers every second (all pairs is N^2 pings)
-    "full-ping": (("pingall.peers=2", "pingall.start_s=0"), 0.0),
+    # PingAll on at the paper's rate: every UAV one ping a second, to its peers in turn
+    "full-ping": (("pingall.start_s=0",), 0.0),
 }
 MODE = "core"
 
@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         choices=tuple(MODES),
         default="core",
         help="core: ideal sensing/network (issue 2); full: realistic sensing + channel backend"
-        " (issue 3); full-ping: full with PingAll (2 peers per UAV)",
+        " (issue 3); full-ping: full with PingAll (one ping per UAV per second)",
     )
     args = parser.parse_args(argv)
     global MODE, TARGET_RATE

@@ -198,12 +198,12 @@ class Comms:
             return (self.h.layer[i] == self.h.layer[j]) & (i != j)
         return (self.h.parent[i] == self.h.parent[j]) & self.has_leader[i] & (i != j)
 
-    def _absorb(self, t: float, own_est: FloatArray) -> None:
-        """Update knowledge with the deliveries of the previous period."""
+    def _tally(self) -> tuple[Deliveries, IntArray, FloatArray] | None:
+        """Take the previous period's deliveries and count them: (deliveries, kinds, stamps)."""
         dl = self.pending
         self.pending = Deliveries()
         if dl.d == 0:
-            return
+            return None
         first = self.store._first[0] if self.store._first else self.store.next_id
         keep = dl.msg_id >= first
         if not np.all(keep):
@@ -211,12 +211,25 @@ class Comms:
                 dl.msg_id[keep], dl.dst[keep], dl.t_arrive[keep], dl.hop_src[keep], dl.rss_dbm[keep]
             )
         kind = self.store.lookup(dl.msg_id, "kind").astype(np.int64)
-        src = self.store.lookup(dl.msg_id, "src").astype(np.int64)
         sent_t = self.store.lookup(dl.msg_id, "stamp").astype(np.float64)
         for k in np.unique(kind).tolist():
             sel = kind == k
             self._count(self.delivered, k, dl.dst[sel])
             self.delays[k].append((self.rep[dl.dst[sel]], dl.t_arrive[sel] - sent_t[sel]))
+        return dl, kind, sent_t
+
+    def settle(self) -> None:
+        """At the end of the flight: count what the last period delivered (it arrived; no
+        control period is left to use it)."""
+        self._tally()
+
+    def _absorb(self, t: float, own_est: FloatArray) -> None:
+        """Update knowledge with the deliveries of the previous period."""
+        got = self._tally()
+        if got is None:
+            return
+        dl, kind, sent_t = got
+        src = self.store.lookup(dl.msg_id, "src").astype(np.int64)
         if not self.ideal:  # ideal sensing knows the truth: no knowledge to keep
             self._learn(t, own_est, dl, kind, src, sent_t)
         if self.ping is not None:

@@ -288,6 +288,7 @@ def simulate_batch(
             rec.observe(k + 1, state, near[0], near[1], near[3])
             if progress is not None and (k + 1) % report_every == 0:
                 progress(state.t, steps * T0)
+        comms.settle()
     finally:
         comms.close()
     results = []

@@ -96,10 +96,17 @@ def print_comparison(result: dict[str, Any]) -> None:
     t = Table(title=f"{result['scenario']}: {a} vs {b} (mean over {result['seeds']} seeds)")
     for col in ("metric", a, b, f"{b} - {a}"):
         t.add_column(col, justify="left" if col == "metric" else "right")
+    empty = []
     for k, va in result["mean"][a].items():
         vb = result["mean"][b][k]
+        if math.isnan(va) and math.isnan(vb):  # nothing of this kind was offered on either
+            empty.append(k)
+            continue
         t.add_row(k, f"{va:.3f}", f"{vb:.3f}", f"{result['difference'][k]:+.3f}")
-    Console().print(t)
+    console = Console()
+    console.print(t)
+    if empty:
+        console.print(f"no receptions offered on either backend: {', '.join(empty)}")
 
 
 def write_comparison(result: dict[str, Any], out: Path) -> Path:

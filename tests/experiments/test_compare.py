@@ -1,0 +1,96 @@
+"""``simfc compare-backends``: the same runs on two backends, means and differences."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from simfc import scenario as sc
+from simfc.experiments.compare import compare_backends
+from simfc.simulation import simulate
+
+SHORT = ["scenario.duration_s=15", "pingall.start_s=2"]
+
+
+def cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "simfc.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+
+
+def test_means_and_differences_are_those_of_the_runs() -> None:
+    r = compare_backends("line", seeds=2, backends=("ideal", "channel"), overrides=SHORT)
+    assert r["backends"] == ["ideal", "channel"] and r["seeds"] == 2
+    for b in r["backends"]:
+        for seed, row in zip((1, 2), r["runs"][b], strict=True):
+            m = simulate(
+                sc.load("line", [*SHORT, f"network.backend={b}", f"scenario.seed={seed}"])
+            ).metrics
+            assert row["NTAD"] == m["NTAD"] and row["ACM"] == m["ACM"] and row["NLP"] == m["NLP"]
+            status = m["messages"]["status"]
+            assert row["status_delivery"] == status["delivery_ratio"]
+            assert row["status_delay_ms"] == pytest.approx(1e3 * status["delay_mean_s"])
+        for k, v in r["mean"][b].items():
+            vals = [row[k] for row in r["runs"][b]]
+            if all(math.isnan(x) for x in vals):
+                assert math.isnan(v)
+            else:
+                assert v == pytest.approx(np.nanmean(vals))
+    for k, d in r["difference"].items():
+        a, b = r["mean"]["ideal"][k], r["mean"]["channel"][k]
+        assert (math.isnan(d) and (math.isnan(a) or math.isnan(b))) or d == pytest.approx(b - a)
+    # the ideal network delivers everything as it leaves its UAV, U[0, 2 ms) after the tick
+    # (a delay is counted from the tick); the radio takes longer
+    ideal = r["mean"]["ideal"]
+    assert ideal["status_delivery"] == 1.0 and ideal["ping_request_delivery"] == 1.0
+    assert 0.0 < ideal["status_delay_ms"] < 2.0
+    assert ideal["status_delay_ms"] < r["mean"]["channel"]["status_delay_ms"]
+
+
+def test_the_command_prints_the_table_and_writes_compare_json(tmp_path: Path) -> None:
+    sets = [x for s in SHORT for x in ("--set", s)]
+    p = cli("compare-backends", "line", "--backends", "ideal,channel", "--seeds", "1",
+            "--out", str(tmp_path), *sets)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert "ideal vs channel" in p.stdout and "NTAD" in p.stdout
+    assert "no receptions offered on either backend: beacon" in p.stdout
+    data = json.loads((tmp_path / "compare.json").read_text())
+    assert data["backends"] == ["ideal", "channel"]
+    assert data["mean"]["ideal"]["beacon_delivery"] is None  # NaN is written as null
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [
+        (["--backends", "channel"], "--backends"),
+        (["--backends", "channel,bogus"], "bogus"),
+        (["--seeds", "0"], "--seeds"),
+        (["--set", "pingall.pattern=sideways"], "pingall.pattern"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, args: list[str], field: str) -> None:
+    p = cli("compare-backends", "line", "--out", str(tmp_path / "out"), *args)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and field in lines[0], p.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.ns3
+def test_channel_and_ns3_fly_the_same_flock() -> None:
+    r = compare_backends("line", seeds=1, backends=("channel", "ns3"), overrides=SHORT)
+    ch, ns = r["mean"]["channel"], r["mean"]["ns3"]
+    assert ch["ACM"] == pytest.approx(ns["ACM"], rel=0.05)
+    assert ch["NTAD"] == pytest.approx(ns["NTAD"], rel=0.05)
+    assert ns["status_delivery"] > 0.95 and ns["ping_request_delivery"] > 0.95
+    assert 0.0 < ns["status_delay_ms"] < 10.0
