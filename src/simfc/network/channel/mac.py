@@ -74,8 +74,10 @@ class Contention:
     band: IntArray
     h_ptr: IntArray  # hidden interferers of interface k: h_idx[h_ptr[k]:h_ptr[k + 1]]
     h_idx: IntArray
-    n_ptr: IntArray  # carrier-sense neighbours of interface k: n_idx[n_ptr[k]:n_ptr[k + 1]]
-    n_idx: IntArray
+    cs_i: IntArray  # carrier-sense neighbour pairs (cs_i < cs_j), unordered
+    cs_j: IntArray
+    hid_i: IntArray  # hidden-terminal candidates: hid_j may hit hid_i, unordered
+    hid_j: IntArray
 
 
 def _small_pairs(
@@ -174,8 +176,6 @@ def contention(
     n_b = around(np.minimum(1.0, u / a_))
     p_slot: FloatArray = 1.0 - np.power(1.0 - 2.0 / (sec.cw_min + 2.0), n_b)
     o = hi_.argsort(kind="stable")
-    na, nb = np.concatenate((ci, cj)), np.concatenate((cj, ci))
-    on = na.argsort(kind="stable")
     return Contention(
         key=uk,
         a=a_,
@@ -187,8 +187,10 @@ def contention(
         band=band,
         h_ptr=hi_[o].searchsorted(np.arange(nq + 1)),
         h_idx=hj[o],
-        n_ptr=na[on].searchsorted(np.arange(nq + 1)),
-        n_idx=nb[on],
+        cs_i=ci,
+        cs_j=cj,
+        hid_i=hi_,
+        hid_j=hj,
     )
 
 
@@ -206,7 +208,7 @@ def synchronous_starts(
     (both directions): ``g``'s signal overlaps the whole of ``f``'s first attempt.
 
     802.11 lets a frame that joins an idle interface (its backoff long expired) go out after
-    DIFS without a backoff. Periodic messages leave at the control-period boundary, so such
+    DIFS without a backoff. Periodic messages leave near the control tick, so such
     frames of interfaces near each other (carrier-sense neighbours or hidden candidates, rows
     ``q`` of ``C``) that are ready within ``window`` (one slot: neither can sense the other in
     time) all start together: none defers, each is interference to the others' receivers, and a
@@ -223,16 +225,17 @@ def synchronous_starts(
         return EMPTY, EMPTY
     row_frame = np.full(len(C.key), -1, dtype=np.int64)
     row_frame[q[f]] = f
-    qf = q[f]
+    # pairs of candidate rows: carrier-sense neighbours (both ways), hidden ones (g may hit f)
     parts_f, parts_g = [EMPTY], [EMPTY]
-    for ptr, idx in ((C.n_ptr, C.n_idx), (C.h_ptr, C.h_idx)):
-        lo = ptr[qf]
-        k, at = expand(lo, ptr[qf + 1] - lo)
-        if len(k):
-            g = row_frame[idx[at]]
-            keep = g >= 0
-            parts_f.append(f[k[keep]])
-            parts_g.append(g[keep])
+    for a, b, both in ((C.cs_i, C.cs_j, True), (C.hid_i, C.hid_j, False)):
+        fa, fb = row_frame[a], row_frame[b]
+        keep = (fa >= 0) & (fb >= 0)
+        if any_(keep):
+            parts_f.append(fa[keep])
+            parts_g.append(fb[keep])
+            if both:
+                parts_f.append(fb[keep])
+                parts_g.append(fa[keep])
     pf, pg = np.concatenate(parts_f), np.concatenate(parts_g)
     near = np.abs(ready[pf] - ready[pg]) < window
     pf, pg = pf[near], pg[near]
