@@ -255,7 +255,9 @@ class ChannelNetwork(FrameSource):
         air = F.air
         rep_f = self._run(F.src)
         sync = (
-            synchronous_starts(C, q, key, F.ready, F.seq, tl.busy0, tl.t, phy.slot)
+            synchronous_starts(
+                C, q, key, F.ready, F.seq, tl.busy0, tl.t, phy.slot, self._xyz, lay.n_max
+            )
             if self.section.synchronous_starts and not hops_only
             else None
         )

@@ -74,10 +74,7 @@ class Contention:
     band: IntArray
     h_ptr: IntArray  # hidden interferers of interface k: h_idx[h_ptr[k]:h_ptr[k + 1]]
     h_idx: IntArray
-    cs_i: IntArray  # carrier-sense neighbour pairs (cs_i < cs_j), unordered
-    cs_j: IntArray
-    hid_i: IntArray  # hidden-terminal candidates: hid_j may hit hid_i, unordered
-    hid_j: IntArray
+    r_near: FloatArray  # others this close (m) defer to it or may hit its receivers
 
 
 def _small_pairs(
@@ -187,10 +184,7 @@ def contention(
         band=band,
         h_ptr=hi_[o].searchsorted(np.arange(nq + 1)),
         h_idx=hj[o],
-        cs_i=ci,
-        cs_j=cj,
-        hid_i=hi_,
-        hid_j=hj,
+        r_near=np.maximum(r_cs, r_q),
     )
 
 
@@ -203,19 +197,23 @@ def synchronous_starts(
     busy0: FloatArray,
     t: float,
     window: float,
+    xyz: XYZ,
+    n_max: int,
 ) -> tuple[IntArray, IntArray]:
-    """Frames that start on the air at the same instant, as pairs ``(f, g)`` of frame rows
-    (both directions): ``g``'s signal overlaps the whole of ``f``'s first attempt.
+    """Frames that start on the air at the same instant, as pairs ``(f, g)`` of frame rows:
+    ``g``'s signal overlaps the whole of ``f``'s first attempt.
 
     802.11 lets a frame that joins an idle interface (its backoff long expired) go out after
-    DIFS without a backoff. Periodic messages leave near the control tick, so such
-    frames of interfaces near each other (carrier-sense neighbours or hidden candidates, rows
-    ``q`` of ``C``) that are ready within ``window`` (one slot: neither can sense the other in
-    time) all start together: none defers, each is interference to the others' receivers, and a
-    receiver that is one of them is transmitting (half duplex). Only each interface's first
-    frame of the period counts, and only when the interface is idle (``busy0``, the finish of
-    its last frame, no later than the frame's ``ready``, itself in the period, ``>= t``); the
-    mean-field contention above spreads the rest of the period's load.
+    DIFS without a backoff. Periodic messages leave near the control tick, so such frames of
+    interfaces of one run and channel (rows ``q`` of ``C``) that are ready within ``window`` (one
+    slot: neither can sense the other in time) all start together: none defers, and each is
+    interference to the others' receivers that it is near enough to matter to (carrier-sense
+    range, or the hidden-terminal range ``C.r_near`` of the victim), and a receiver that is one
+    of them is transmitting (half duplex). Only each interface's first frame of the period
+    counts, and only when the interface is idle (``busy0``, the finish of its last frame, no
+    later than the frame's ``ready``, itself in the period, ``>= t``); the mean-field contention
+    spreads the rest of the period's load. Pairs come from a sweep in time within each (run,
+    channel) group, then a distance test: no pair enumeration in space.
     """
     o = np.lexsort((seq, ready, key))
     first = o[first_of_runs(key[o])]
@@ -223,25 +221,26 @@ def synchronous_starts(
     f = first[idle]
     if len(f) < 2:
         return EMPTY, EMPTY
-    row_frame = np.full(len(C.key), -1, dtype=np.int64)
-    row_frame[q[f]] = f
-    # pairs of candidate rows: carrier-sense neighbours (both ways), hidden ones (g may hit f)
-    parts_f, parts_g = [EMPTY], [EMPTY]
-    for a, b, both in ((C.cs_i, C.cs_j, True), (C.hid_i, C.hid_j, False)):
-        fa, fb = row_frame[a], row_frame[b]
-        keep = (fa >= 0) & (fb >= 0)
-        if any_(keep):
-            parts_f.append(fa[keep])
-            parts_g.append(fb[keep])
-            if both:
-                parts_f.append(fb[keep])
-                parts_g.append(fa[keep])
-    pf, pg = np.concatenate(parts_f), np.concatenate(parts_g)
-    near = np.abs(ready[pf] - ready[pg]) < window
-    pf, pg = pf[near], pg[near]
-    # a hidden candidate may hit f's receivers but f not g's: keep each direction once
-    pair = np.unique(np.stack((pf, pg), axis=1), axis=0) if len(pf) else np.zeros((0, 2), np.int64)
-    return pair[:, 0].astype(np.int64), pair[:, 1].astype(np.int64)
+    group = key[f] // n_max  # run and channel
+    o = np.lexsort((ready[f], group))
+    f, group = f[o], group[o]
+    ts = ready[f]
+    span = float(ts.max() - ts.min()) + 10.0 * window + 1.0
+    tg = ts + (group - group[0]) * span  # each group's times above the last group's
+    nxt = np.searchsorted(tg, tg + window, side="left")  # first one ready >= window later
+    lo = np.arange(1, len(f) + 1)
+    k, at = expand(lo, np.maximum(nxt - lo, 0))
+    if not len(k):
+        return EMPTY, EMPTY
+    a, b = f[k], f[at]
+    qa, qb = q[a], q[b]
+    d2 = d2_of(xyz, C.node[qa], C.node[qb])
+    ra, rb = C.r_near[qa], C.r_near[qb]
+    hit_a, hit_b = d2 <= ra * ra, d2 <= rb * rb  # b's signal matters to a's receivers, ...
+    pf = np.concatenate((a[hit_a], b[hit_b]))
+    pg = np.concatenate((b[hit_a], a[hit_b]))
+    o = np.lexsort((pg, pf))
+    return pf[o], pg[o]
 
 
 class Timeline:
