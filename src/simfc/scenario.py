@@ -301,6 +301,8 @@ class ChannelSection(_Model):
     topology_hold_s: PositiveFloat = 15.0  # OLSR TOP_HOLD_TIME = 3 x TC_INTERVAL
     # frames that join idle interfaces in the same slot go out together, without backoff
     synchronous_starts: bool = True
+    # same-slot collisions of a period's first frames from the period's timeline (cliques)
+    burst_timeline: bool = True
 
 
 class NetworkSection(_Model):

@@ -49,11 +49,15 @@ def messages(
     broadcast: bool = False,
     first_id: int = 0,
     spread: bool = True,
+    rng: np.random.Generator | None = None,
 ) -> Transmissions:
-    """One message per ``src[k]`` to the receivers ``dst[k]``, sent at distinct times of the
-    period starting at ``t`` (all at ``t`` when not ``spread``)."""
+    """One message per ``src[k]`` to the receivers ``dst[k]``, sent at distinct, evenly spaced
+    times of the period starting at ``t`` (all at ``t`` when not ``spread``; at independent
+    uniform times in the period's first 90 % with ``rng``)."""
     m = len(src)
     off = (np.arange(m) + 0.5) / max(m, 1) * T0 * 0.9 if spread else np.zeros(m)
+    if rng is not None:
+        off = rng.uniform(0.0, T0 * 0.9, m)
     rx_msg = np.repeat(np.arange(m), [len(d) for d in dst])
     rx_dst = np.asarray([x for d in dst for x in d], dtype=np.int64)
     return Transmissions(

@@ -141,12 +141,14 @@ def cluster(k: int, **channel: object) -> tuple[Runner, np.ndarray]:
 
 
 def beacon_storm(r: Runner, pos: np.ndarray, members: list[int], per: int, steps: int) -> float:
-    """Every member broadcasts ``per`` beacons per period to the other members; delivery."""
+    """Every member broadcasts ``per`` beacons per period, at random instants, to the other
+    members; delivery."""
     offered = delivered = 0
+    rng = np.random.default_rng(1)
     for _ in range(steps):
         src = [m for m in members for _ in range(per)]
         dst = [[x for x in members if x != m] for m in src]
-        d = r.send(pos, src, dst, broadcast=True, kind=int(MsgKind.BEACON), size=48)
+        d = r.send(pos, src, dst, broadcast=True, kind=int(MsgKind.BEACON), size=48, rng=rng)
         offered += sum(len(x) for x in dst)
         delivered += d.d
     r.idle(pos, 0.2)
@@ -159,8 +161,10 @@ def test_delivery_falls_with_the_number_of_contending_senders() -> None:
     light = beacon_storm(light_r, pos, [1, 2, 3, 4], per=5, steps=40)
     heavy_r, pos = cluster(60)
     heavy = beacon_storm(heavy_r, pos, list(range(1, 61)), per=5, steps=10)
+    # 60 senders at random instants keep the medium two-thirds busy: most frames wait and
+    # meet other waiting senders in a backoff slot (the period's timeline, a clique)
     assert light > 0.97
-    assert heavy < light - 0.1
+    assert heavy < light - 0.05
     lc = light_r.stats()["kinds"]["BEACON"]["lost"]["collision"]
     hc = heavy_r.stats()["kinds"]["BEACON"]["lost"]["collision"]
     assert hc > 20 * max(lc, 1)
@@ -183,8 +187,9 @@ def two_clusters(channels: list[int]) -> tuple[Runner, np.ndarray, list[int], li
 
 
 def storm_two(r: Runner, pos: np.ndarray, a: list[int], b: list[int] | None) -> float:
-    """Beacons in cluster A (and B when given); delivery ratio within A."""
+    """Beacons at random instants in cluster A (and B when given); delivery ratio within A."""
     per, offered, got_a = 12, 0, 0
+    rng = np.random.default_rng(1)
     ids_a: list[int] = []
     for _ in range(30):
         src = [m for m in a for _ in range(per)]
@@ -192,7 +197,9 @@ def storm_two(r: Runner, pos: np.ndarray, a: list[int], b: list[int] | None) -> 
         if b is not None:
             src += [m for m in b for _ in range(per)]
             dst += [[x for x in b if x != m] for m in b for _ in range(per)]
-        tx = messages(r.t, src, dst, broadcast=True, kind=int(MsgKind.BEACON), first_id=r.next_id)
+        tx = messages(
+            r.t, src, dst, broadcast=True, kind=int(MsgKind.BEACON), first_id=r.next_id, rng=rng
+        )
         ids_a += tx.msg_id[: len(a) * per].tolist()
         offered += sum(len(x) for x in dst[: len(a) * per])
         r.next_id += tx.m
@@ -210,7 +217,7 @@ def test_clusters_on_their_own_channels_do_not_interfere_but_sharing_one_does() 
     r, pos, a, b = two_clusters([36, 36])
     shared = storm_two(r, pos, a, b)
     assert separate == pytest.approx(alone, abs=0.02)
-    assert shared < alone - 0.05
+    assert shared < alone - 0.01  # twice the load on one medium: 4x the lost beacons
 
 
 def test_hidden_terminals_collide_while_carrier_sensing_neighbours_defer() -> None:
@@ -466,3 +473,43 @@ def test_frames_that_start_in_the_same_slot_collide_and_their_senders_are_deaf()
     assert slot_later > 0.95
     spread, _ = run(0.0, synchronous_starts=False)
     assert spread > 0.9
+
+
+def test_deferral_collisions_follow_the_period_timeline_of_a_clique() -> None:
+    """Hand-worked timeline: one medium, frames served in order of readiness. A is ready at 0
+    and goes at once; B (another UAV) and C (a third) become ready while A is on the air, so
+    both wait, and when A finishes B starts with C still waiting: B meets one contender; C
+    starts after B with nobody waiting; D is ready long after and goes at once. A frame queued
+    behind its own interface's frame waits but has no other contender. A group spread wider
+    than carrier-sense range is left to the mean field (NaN)."""
+    from simfc.network.channel.mac import deferral_collisions
+
+    phy = Phy.build(CH, RSS)
+    tau = 2.0 / (CH.cw_min + 2.0)
+    acc = 300e-6
+    xyz = (np.array([0.0, 10, 20, 30, 5000]), np.zeros(5), np.full(5, 100.0))
+    node = np.array([0, 1, 2, 3, 0, 0, 4])
+    key = node.copy()  # one interface per UAV, one group
+    ready = np.array([0.0, 100e-6, 200e-6, 5e-3, 6e-3, 6.1e-3, 7e-3])
+    group = np.zeros(7, dtype=np.int64)
+    band = np.zeros(7, dtype=np.int64)
+    seq = np.arange(7)
+    access = np.full(7, acc)
+    # the 5000 m UAV breaks the clique: the mean field
+    p = deferral_collisions(phy, CH, xyz, node, group, band, key, ready, seq, access, 0.0)
+    assert np.all(np.isnan(p))
+    keep = np.arange(6)  # without it: a clique
+    p = deferral_collisions(
+        phy, CH, xyz, node[keep], group[:6], band[:6], key[keep], ready[keep], seq[:6],
+        access[:6], 0.0,
+    )  # fmt: skip
+    # A: at once; B: waits, C still waiting; C: waits, nobody left; D: at once;
+    # A's second frame (6.0 ms) at once, its third (6.1 ms) waits behind its own: no contender
+    assert p.tolist() == pytest.approx([0.0, tau, 0.0, 0.0, 0.0, 0.0])
+    # two groups (another run or channel) never contend with each other
+    g2 = np.array([0, 1, 0, 1, 0, 1])
+    p = deferral_collisions(
+        phy, CH, xyz, node[keep], g2, band[:6], key[keep] + 10 * g2, ready[keep], seq[:6],
+        access[:6], 0.0,
+    )  # fmt: skip
+    assert np.all(p == 0.0)

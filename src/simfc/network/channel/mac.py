@@ -243,6 +243,86 @@ def synchronous_starts(
     return pf[o], pg[o]
 
 
+def deferral_collisions(
+    phy: Phy,
+    sec: ChannelSection,
+    xyz: XYZ,
+    node: IntArray,
+    group: IntArray,
+    band: IntArray,
+    key: IntArray,
+    ready: FloatArray,
+    seq: IntArray,
+    access: FloatArray,
+    t: float,
+) -> FloatArray:
+    """Per frame (a period's first hop level): the probability that its first attempt meets a
+    same-slot contender, from the period's own timeline where its (run, channel) group is one
+    carrier-sense clique (NaN elsewhere: the mean field applies). Delays stay the mean
+    field's.
+
+    In a clique the medium is one server: frames go in order of readiness, each starting when
+    the one before has finished (the Lindley recursion over the group). A frame that finds the
+    medium free goes at once (no backoff; same-slot starts are :func:`synchronous_starts`'); one
+    that has to wait draws a backoff when the medium frees and meets every other interface that
+    has a frame waiting at that instant, each picking its slot with Bianchi's per-slot
+    probability ``2 / (cw_min + 2)``. Bursts (a period's messages leave within a few ms of the
+    tick) make frames wait for each other; the mean field, which spreads the load over the
+    period, does not see that.
+    """
+    n = len(key)
+    out = np.full(n, np.nan)
+    if n < 2:
+        return out
+    r = np.maximum(ready, t)
+    o = np.lexsort((seq, r, group))
+    g, ro, acc, ko = group[o], r[o], access[o], key[o]
+    first = first_of_runs(g)
+    starts = where_(first)
+    gid = first.astype(np.int64).cumsum() - 1
+    # cliques: every pair within carrier-sense range (the bounding box's diagonal is enough)
+    ng = len(starts)
+    lo3 = np.full((ng, 3), np.inf)
+    hi3 = np.full((ng, 3), -np.inf)
+    for c, x in enumerate(xyz):
+        np.minimum.at(lo3[:, c], gid, x[node[o]])
+        np.maximum.at(hi3[:, c], gid, x[node[o]])
+    diag = np.sqrt(((hi3 - lo3) ** 2).sum(axis=1))
+    clique = (diag <= phy.r_cs[band[o][starts]]) & (np.diff(np.append(starts, n)) >= 2)
+    if not any_(clique):
+        return out
+    keep = clique[gid]
+    g, ro, acc, ko, oo = g[keep], ro[keep], acc[keep], ko[keep], o[keep]
+    first = first_of_runs(g)
+    gid = first.astype(np.int64).cumsum() - 1
+    # fin_k = max(fin_{k-1}, r_k) + acc_k, per group: a running maximum of r_j - C_{j-1}
+    csum = acc.cumsum()
+    base = (csum - acc)[first][gid]  # cumulative access before each group
+    c_in = csum - base
+    w = ro - (c_in - acc)
+    span = float(w.max() - w.min()) + 1.0
+    fin = c_in + np.maximum.accumulate(w + gid * span) - gid * span
+    start = fin - acc
+    waited = start > ro + 1e-12
+    p = np.zeros(len(g))
+    k = where_(waited)
+    if len(k):
+        # frames j of other interfaces of the group still waiting when k starts
+        glo = where_(first)[gid[k]]
+        ghi = np.append(where_(first), len(g))[gid[k] + 1]
+        kk, j = expand(glo, ghi - glo)
+        kf = k[kk]
+        wait = (ko[j] != ko[kf]) & (ro[j] <= start[kf]) & (start[j] > start[kf])
+        kf, j = kf[wait], j[wait]
+        if len(kf):
+            pairs = np.unique(np.stack((kf, ko[j]), axis=1), axis=0)  # distinct interfaces
+            n_c = np.bincount(pairs[:, 0], minlength=len(g))[k]
+            tau = 2.0 / (sec.cw_min + 2.0)
+            p[k] = 1.0 - np.power(1.0 - tau, n_c)
+    out[oo] = p
+    return out
+
+
 class Timeline:
     """Frames scheduled on every interface in one period, for the FIFO of later hop levels:
     start and finish of those sent, and where the backlog of saturated ones ends."""

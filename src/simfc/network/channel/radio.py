@@ -61,11 +61,14 @@ class Radio:
         rx: Rx,
         air: FloatArray,
         sync: tuple[IntArray, IntArray] | None = None,
+        p_first: FloatArray | None = None,
     ) -> Outcome:
         """Every attempt of the frames (sorted by run; ``rep_f`` their runs, ``q`` their rows
         in ``C``) at their receptions ``rx``; ``sync``: the pairs ``(f, g)`` of frames that
         start together (:func:`~simfc.network.channel.mac.synchronous_starts`), whose first
-        attempts overlap for certain."""
+        attempts overlap for certain; ``p_first``: per frame, the probability that its first
+        attempt meets a same-slot contender where the period's timeline gives one
+        (:func:`~simfc.network.channel.mac.deferral_collisions`; NaN: the mean field's)."""
         phy, sec, lay = self.phy, self.sec, self.layout
         rx_f, _, rx_r, _ = rx
         nf = len(rep_f)
@@ -81,7 +84,7 @@ class Radio:
         if sync is not None and not len(sync[0]):
             sync = None
         ok, rss, cause = self._attempt(
-            xyz, rep_f, q, C, rx, air, act, None, cand, draws, fails, sync
+            xyz, rep_f, q, C, rx, air, act, None, cand, draws, fails, sync, p_first
         )
         pend = where_((rx_r < 0) & ~ok)  # unicast hops (one reception each) to retry
         for k in range(1, sec.retry_limit + 1):
@@ -128,6 +131,7 @@ class Radio:
         draws: list[FloatArray],
         fails: list[IntArray],
         sync: tuple[IntArray, IntArray] | None = None,
+        p_first: FloatArray | None = None,
     ) -> tuple[BoolArray, FloatArray, IntArray]:
         """One attempt of frames ``act`` at receptions ``rxs``, one per frame, aligned (None:
         every frame, at all its receptions); ``sync`` (first attempts only, ``rxs`` None):
@@ -136,7 +140,10 @@ class Radio:
         u_slot, z, u_overlap, u_err = draws
         rx_f, _, _, mean = rx
         every = rxs is None
-        slot_hit = u_slot < C.p_slot[q if every else q[act]]
+        p_slot = C.p_slot[q if every else q[act]]
+        if p_first is not None:  # first attempts: the timeline's, where it has one
+            p_slot = np.where(np.isnan(p_first), p_slot, p_first)
+        slot_hit = u_slot < p_slot
         any_hit = any_(slot_hit)
         hit = slot_hit[rx_f] if every and any_hit else slot_hit
         S = (mean if every else mean[rxs]) + phy.sigma_db * z
