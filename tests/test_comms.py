@@ -256,3 +256,30 @@ def test_stale_leader_knowledge_breaks_links_and_loses_pings() -> None:
     assert stale["network"]["lost"]["no_route"] + stale["network"]["lost"]["retry_exhausted"] > 100
     assert stale["NLP"] > 20 * max(fresh["NLP"], 1)
     assert stale["NTAD"] > 3 * fresh["NTAD"]
+
+
+def test_ping_bursts_cost_status_broadcasts_on_the_period_timeline() -> None:
+    """Every UAV pinging all its peers at once (the all-pairs stress) makes a period's frames
+    wait for each other; on the period's timeline (a cluster is a carrier-sense clique) the
+    waiting broadcasts meet each other in backoff slots, as ns-3 shows (docs/REPRODUCTION.md).
+    The mean field alone spreads the burst over the period and loses none."""
+    from simfc import scenario as sc
+
+    def status(timeline: bool) -> float:
+        m = simulate(
+            sc.load(
+                "line",
+                [
+                    "swarm.shape=[3,9]",
+                    'pingall.pattern="all-pairs"',
+                    "pingall.start_s=2",
+                    "scenario.duration_s=10",
+                    f"network.channel.burst_timeline={str(timeline).lower()}",
+                ],
+            )
+        ).metrics
+        assert m["messages"]["ping_request"]["delivery_ratio"] > 0.99  # unicasts retry
+        return float(m["messages"]["status"]["delivery_ratio"])
+
+    assert status(False) > 0.99
+    assert status(True) < 0.9
