@@ -262,20 +262,19 @@ class ChannelNetwork(FrameSource):
             if self.section.synchronous_starts and not hops_only
             else None
         )
+        ack: FloatArray | float = (
+            phy.sifs + phy.ack_s if hops_only else np.where(F.unicast, phy.sifs + phy.ack_s, 0.0)
+        )
         p_first = None
         if self.section.burst_timeline and not hops_only:
             p_first = deferral_collisions(
                 phy, self.section, self._xyz, F.src, key // lay.n_max, self.chan_band[F.chan],
-                key, F.ready, F.seq,
-                phy.difs + air + np.where(F.unicast, phy.sifs + phy.ack_s, 0.0), tl.t,
+                key, F.ready, F.seq, phy.difs + air + ack, tl.t,
             )  # fmt: skip
         res = self.radio.transmit(self._xyz, rep_f, q, C, rx, air, sync, p_first)
         attempts, ok, rss, cause = res.attempts, res.ok, res.rss, res.cause
         if res.fails is not None:
             cn.attempt_fail += res.fails
-        ack: FloatArray | float = (
-            phy.sifs + phy.ack_s if hops_only else np.where(F.unicast, phy.sifs + phy.ack_s, 0.0)
-        )
         service = (attempts * (phy.difs + air + ack) + res.backoff) / C.a[q]
         finish, late = schedule(lay, key, F.ready, F.seq, service, tl)
         arrive = finish - ack

@@ -188,6 +188,14 @@ def contention(
     )
 
 
+def group_time(group: IntArray, t: FloatArray) -> NDArray[np.complex128]:
+    """``(group, t)`` as complex numbers: numpy orders them lexicographically (real part
+    first), an exact two-key order for ``searchsorted`` within each group."""
+    out = np.empty(len(group), dtype=np.complex128)
+    out.real, out.imag = group, t
+    return out
+
+
 def synchronous_starts(
     C: Contention,
     q: IntArray,
@@ -225,9 +233,8 @@ def synchronous_starts(
     o = np.lexsort((ready[f], group))
     f, group = f[o], group[o]
     ts = ready[f]
-    span = float(ts.max() - ts.min()) + 10.0 * window + 1.0
-    tg = ts + (group - group[0]) * span  # each group's times above the last group's
-    nxt = np.searchsorted(tg, tg + window, side="left")  # first one ready >= window later
+    # the first frame of the same group ready at least ``window`` later
+    nxt = group_time(group, ts).searchsorted(group_time(group, ts + window), "left")
     lo = np.arange(1, len(f) + 1)
     k, at = expand(lo, np.maximum(nxt - lo, 0))
     if not len(k):
@@ -293,27 +300,21 @@ def deferral_collisions(
         return out
     keep = clique[gid]
     g, ro, acc, ko, oo = g[keep], ro[keep], acc[keep], ko[keep], o[keep]
-    first = first_of_runs(g)
-    gid = first.astype(np.int64).cumsum() - 1
-    # fin_k = max(fin_{k-1}, r_k) + acc_k, per group: a running maximum of r_j - C_{j-1}
-    csum = acc.cumsum()
-    base = (csum - acc)[first][gid]  # cumulative access before each group
-    c_in = csum - base
-    w = ro - (c_in - acc)
-    span = float(w.max() - w.min()) + 1.0
-    fin = c_in + np.maximum.accumulate(w + gid * span) - gid * span
-    start = fin - acc
-    waited = start > ro + 1e-12
+    # fin_k = max(fin_{k-1}, r_k) + acc_k within each group: the running maximum of
+    # r_j - C_{j-1} plus C_k (C the group's cumulative access), each group's scans as alone
+    seg = Segments.of(g)
+    c_in = per_run_cumsum(acc, seg)
+    start = c_in + per_run_max_accumulate(ro - (c_in - acc), seg) - acc
     p = np.zeros(len(g))
-    k = where_(waited)
+    k = where_(start > ro + 1e-12)  # the frames that had to wait
     if len(k):
-        # frames j of other interfaces of the group still waiting when k starts
-        glo = where_(first)[gid[k]]
-        ghi = np.append(where_(first), len(g))[gid[k] + 1]
-        kk, j = expand(glo, ghi - glo)
+        # the frames still waiting when k starts: later ones of its group ready by then
+        z = group_time(g, ro)
+        hi = z.searchsorted(group_time(g[k], start[k]), "right")
+        kk, j = expand(k + 1, np.maximum(hi - k - 1, 0))
         kf = k[kk]
-        wait = (ko[j] != ko[kf]) & (ro[j] <= start[kf]) & (start[j] > start[kf])
-        kf, j = kf[wait], j[wait]
+        other = ko[j] != ko[kf]
+        kf, j = kf[other], j[other]
         if len(kf):
             pairs = np.unique(np.stack((kf, ko[j]), axis=1), axis=0)  # distinct interfaces
             n_c = np.bincount(pairs[:, 0], minlength=len(g))[k]
@@ -339,12 +340,6 @@ class Timeline:
         self.parts: list[tuple[IntArray, FloatArray, FloatArray]] = []  # not merged yet
         self.sat_key, self.sat_end = ints(), np.zeros(0)
 
-    @staticmethod
-    def _pair(key: IntArray, t: FloatArray) -> NDArray[np.complex128]:
-        out = np.empty(len(key), dtype=np.complex128)
-        out.real, out.imag = key, t
-        return out
-
     def busy_at(self, key: IntArray, ready: FloatArray) -> FloatArray:
         """When interface ``key`` is free for a frame that joins it at ``ready``: after the
         frame in service then (the last one on the interface to start no later than
@@ -356,7 +351,7 @@ class Timeline:
         if self.parts:
             self._merge()
         if len(self.at):
-            idx = self.at.searchsorted(self._pair(key, ready), "right") - 1
+            idx = self.at.searchsorted(group_time(key, ready), "right") - 1
             at = np.maximum(idx, 0)
             hit = (idx >= 0) & (self.key[at] == key)
             busy = np.where(hit, np.maximum(busy, self.fin[at]), busy)
@@ -381,7 +376,7 @@ class Timeline:
     def _merge(self) -> None:
         k = np.concatenate([self.key, *[p[0] for p in self.parts]])
         st = np.concatenate([p[1] for p in self.parts])
-        at = np.concatenate((self.at, self._pair(k[len(self.key) :], st)))
+        at = np.concatenate((self.at, group_time(k[len(self.key) :], st)))
         o = at.argsort(kind="stable")  # at a tie, the frame scheduled last comes last
         self.at, self.key = at[o], k[o]
         self.fin = np.concatenate([self.fin, *[p[2] for p in self.parts]])[o]
