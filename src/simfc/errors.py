@@ -7,6 +7,9 @@ into one line on stderr and exit status 2, before anything is written.
 
 from __future__ import annotations
 
+import argparse
+import math
+
 
 class InputError(ValueError):
     """Bad input: ``field`` names what was wrong, ``reason`` says why.
@@ -20,3 +23,25 @@ class InputError(ValueError):
         self.field = field
         self.reason = reason
         super().__init__(f"{field}: {reason}" if field else reason)
+
+
+def positive_int(text: str) -> int:
+    """An argparse ``type``: a whole number >= 1 (argparse reports the error as one line)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n
+
+
+def positive_number(text: str) -> float:
+    """An argparse ``type``: a finite number > 0."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (x > 0 and math.isfinite(x)):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return x

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from simfc.errors import InputError
+from simfc.errors import InputError, positive_int
 from simfc.scenario import Scenario
 from simfc.swarm import Hierarchy
 
@@ -408,21 +408,11 @@ def add_plot_commands(subparsers: Any) -> None:
     a.add_argument(
         "--out", type=Path, default=None, help="the GIF (default: RUN_DIR/animation.gif)"
     )
-    a.add_argument("--fps", type=_positive_int, default=10, help="frames per second")
+    a.add_argument("--fps", type=positive_int, default=10, help="frames per second")
     a.add_argument(
-        "--max-frames", type=_positive_int, default=100, help="thin the samples to this many"
+        "--max-frames", type=positive_int, default=100, help="thin the samples to this many"
     )
     a.set_defaults(func=cmd_animate)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
-    return n
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

@@ -73,6 +73,19 @@ def atomic_dir(out: Path) -> Iterator[Path]:
         shutil.rmtree(old, ignore_errors=True)
 
 
+@contextmanager
+def atomic_file(path: Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path`` that replaces ``path`` only if the block
+    finishes (a reader never sees half a file; a failed write leaves nothing behind)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def write_run(out: Path, result: RunResult) -> Path:
     """Write a run's three files into ``out`` atomically; returns ``out``."""
     with atomic_dir(out) as tmp:

@@ -16,18 +16,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from simfc.errors import positive_int
+
 EXIT_INPUT = 2
 EXIT_FAILED = 1
-
-
-def _positive_int(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
-    return n
 
 
 def add_sweep_command(subparsers: Any) -> argparse.ArgumentParser:
@@ -44,7 +36,7 @@ def add_sweep_command(subparsers: Any) -> argparse.ArgumentParser:
     where = p.add_mutually_exclusive_group()
     where.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         metavar="N",
         help="local worker processes (default: all cores; 1 runs serially in-process)",

@@ -8,7 +8,6 @@ differences (second backend minus first).
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -110,17 +109,11 @@ def print_comparison(result: dict[str, Any]) -> None:
 
 
 def write_comparison(result: dict[str, Any], out: Path) -> Path:
+    """``out/compare.json``: the result, sorted keys, NaN as null, written atomically."""
+    from simfc.results import atomic_file, metrics_json
+
     out.mkdir(parents=True, exist_ok=True)
     path = out / "compare.json"
-
-    def clean(x: Any) -> Any:
-        if isinstance(x, float):
-            return None if math.isnan(x) else x
-        if isinstance(x, dict):
-            return {k: clean(v) for k, v in x.items()}
-        if isinstance(x, list):
-            return [clean(v) for v in x]
-        return x
-
-    path.write_text(json.dumps(clean(result), indent=2, sort_keys=True) + "\n")
+    with atomic_file(path) as tmp:
+        tmp.write_text(metrics_json(result))
     return path

@@ -33,7 +33,6 @@ import hashlib
 import itertools
 import json
 import math
-import os
 import sys
 import tomllib
 from collections.abc import Iterator, Sequence
@@ -50,6 +49,7 @@ from simfc import scenario as scn
 from simfc.errors import InputError
 from simfc.experiments.executors import Executor, Outcome, execute, execute_batch, make_executor
 from simfc.experiments.ledger import LEDGER_NAME, Ledger, LedgerRow
+from simfc.results import atomic_file
 from simfc.scenario import Scenario
 
 RESULTS_NAME = "results.parquet"
@@ -503,12 +503,8 @@ def results_table(rows: Sequence[LedgerRow], runs: dict[str, RunItem]) -> pa.Tab
 
 def write_table(table: pa.Table, path: Path) -> None:
     """Write ``table`` as Parquet atomically (a temporary file renamed into place)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    with atomic_file(path) as tmp:
         pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def run_sweep(

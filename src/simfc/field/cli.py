@@ -11,28 +11,16 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import math
-import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from simfc.errors import InputError
+from simfc.errors import InputError, positive_number
 from simfc.field.frames import DEFAULT_REF, Reference
 
 DEFAULT_RADIO = "udp://239.255.76.67:14650"
 EXIT_INPUT = 2
-
-
-def _positive(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (x > 0 and math.isfinite(x)):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return x
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -74,24 +62,28 @@ def add_field_commands(subparsers: Any) -> None:
     a.add_argument("--status", type=Path, help="status file (JSON) to keep current")
     a.add_argument(
         "--duration",
-        type=_positive,
+        type=positive_number,
         help="mission length (s of vehicle time; default: the scenario's duration)",
     )
-    a.add_argument("--connect-timeout", type=_positive, default=10.0, help="s to reach the vehicle")
     a.add_argument(
-        "--link-timeout", type=_positive, default=5.0, help="s without heartbeat = link lost"
+        "--connect-timeout", type=positive_number, default=10.0, help="s to reach the vehicle"
     )
-    a.add_argument("--arm-timeout", type=_positive, default=120.0, help="s to keep asking to arm")
+    a.add_argument(
+        "--link-timeout", type=positive_number, default=5.0, help="s without heartbeat = link lost"
+    )
+    a.add_argument(
+        "--arm-timeout", type=positive_number, default=120.0, help="s to keep asking to arm"
+    )
     a.add_argument(
         "--start-timeout",
-        type=_positive,
+        type=positive_number,
         default=60.0,
         help="root: vehicle s to wait for the swarm",
     )
     a.add_argument("--on-stop", choices=("land", "loiter", "none"), default="land")
     a.add_argument("--rss", default="auto", help="auto | model | iw:IFACE (RSS source)")
     a.add_argument(
-        "--max-age", type=_positive, default=2.0, help="s: older radio messages are stale"
+        "--max-age", type=positive_number, default=2.0, help="s: older radio messages are stale"
     )
     _common(a)
 
@@ -100,11 +92,13 @@ def add_field_commands(subparsers: Any) -> None:
     s.add_argument("--id", required=True, dest="uav_id", help="the UAV it is")
     s.add_argument("--host", default="127.0.0.1")
     s.add_argument("--port", type=int, required=True, help="TCP port to listen on (tcpin)")
-    s.add_argument("--speed", type=_positive, default=1.0, help="vehicle seconds per wall second")
+    s.add_argument(
+        "--speed", type=positive_number, default=1.0, help="vehicle seconds per wall second"
+    )
     s.add_argument(
         "--ekf-settle", type=float, default=20.0, help="vehicle s before arming is accepted"
     )
-    s.add_argument("--dt", type=_positive, default=0.05, help="physics step (vehicle s)")
+    s.add_argument("--dt", type=positive_number, default=0.05, help="physics step (vehicle s)")
     _common(s)
 
     w = subparsers.add_parser("swarm", help="start or stop a whole swarm")
@@ -120,15 +114,17 @@ def add_field_commands(subparsers: Any) -> None:
     up.add_argument("--out", type=Path, default=None, help="run folder (default runs/field-NAME)")
     up.add_argument(
         "--duration",
-        type=_positive,
+        type=positive_number,
         help="mission length (s of vehicle time; default: the scenario's duration)",
     )
-    up.add_argument("--speed", type=_positive, default=1.0, help="vehicle-sim speed-up")
+    up.add_argument("--speed", type=positive_number, default=1.0, help="vehicle-sim speed-up")
     up.add_argument("--ekf-settle", type=float, default=20.0, help="vehicle-sim: s before arming")
     up.add_argument(
         "--key-file", type=Path, help="swarm key (default: a fresh one in the run folder)"
     )
-    up.add_argument("--timeout", type=_positive, help="wall s after which everything is stopped")
+    up.add_argument(
+        "--timeout", type=positive_number, help="wall s after which everything is stopped"
+    )
     up.add_argument("--quiet", action="store_true", help="no live table, no summary")
     up.add_argument(
         "--agent-flag",
@@ -141,7 +137,7 @@ def add_field_commands(subparsers: Any) -> None:
     _common(up)
     down = wsub.add_parser("down", help="land and stop the swarm of a run folder")
     down.add_argument("run_dir", type=Path, nargs="?", default=None)
-    down.add_argument("--timeout", type=_positive, default=90.0)
+    down.add_argument("--timeout", type=positive_number, default=90.0)
     homes = wsub.add_parser("homes", help="where each ArduPilot SITL instance must start")
     homes.add_argument("scenario")
     _common(homes)
@@ -326,15 +322,14 @@ def _print_summary(out: Path) -> None:
 
 def cmd_metrics(args: argparse.Namespace) -> int:
     from simfc.field.flightlog import flight_metrics, read_flight
-    from simfc.results import metrics_json
+    from simfc.results import atomic_file, metrics_json
 
     if not args.flight_log.exists():
         raise InputError("FLIGHT_LOG", f"{args.flight_log} does not exist")
     metrics = flight_metrics(read_flight(args.flight_log))
     args.out.mkdir(parents=True, exist_ok=True)
-    tmp = args.out / f".metrics.json.{os.getpid()}"
-    tmp.write_text(metrics_json(metrics))
-    os.replace(tmp, args.out / "metrics.json")
+    with atomic_file(args.out / "metrics.json") as tmp:
+        tmp.write_text(metrics_json(metrics))
     print(f"metrics in {args.out / 'metrics.json'}")
     return 0
 

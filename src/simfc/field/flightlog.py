@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -42,6 +41,7 @@ from simfc.controllers.base import FlockingParams
 from simfc.errors import InputError
 from simfc.neighbors import NeighborList, pair_offsets
 from simfc.recorder import Recorder
+from simfc.results import atomic_file
 from simfc.scenario import Scenario
 from simfc.simulation import build_world, summarize
 from simfc.swarm import SwarmState
@@ -85,9 +85,8 @@ def write_status(path: Path | None, status: dict[str, Any]) -> None:
     """Replace ``path`` with ``status`` as JSON, atomically (a reader never sees half a file)."""
     if path is None:
         return
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(status, allow_nan=False))
-    os.replace(tmp, path)
+    with atomic_file(path) as tmp:
+        tmp.write_text(json.dumps(status, allow_nan=False))
 
 
 def read_status(path: Path) -> dict[str, Any] | None:
@@ -263,9 +262,8 @@ def write_flight(path: Path, flight: Flight) -> Path:
         b"simfc.clock": json.dumps(flight.clock).encode(),
     }
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta})
-    tmp = path.with_suffix(".parquet.tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    with atomic_file(path) as tmp:
+        pq.write_table(table, tmp)
     return path
 
 
