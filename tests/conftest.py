@@ -1,4 +1,5 @@
-"""Shared fixtures: a tiny scenario that runs in a few milliseconds, and its raw table.
+"""Shared fixtures: a tiny scenario that runs in a few milliseconds, and its raw table; the
+``simfc`` command run in a fresh interpreter.
 
 The tiny scenario is the paper's hierarchy cut down to two backbone leaders with two followers
 each (6 UAVs), flying 100 m in a straight line at 10 m/s (10 s, 100 control periods), with the
@@ -8,7 +9,10 @@ wind off so that runs are smooth and seed-independent unless a test turns the wi
 from __future__ import annotations
 
 import copy
+import subprocess
+import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -54,3 +58,25 @@ def make_scenario() -> Callable[..., sc.Scenario]:
         return sc.load(base, list(overrides))
 
     return make
+
+
+CliRunner = Callable[..., "subprocess.CompletedProcess[str]"]
+
+
+@pytest.fixture
+def simfc_cli() -> CliRunner:
+    """Run ``simfc ARGS...`` in a fresh interpreter, as a user would (``cwd``, ``timeout``)."""
+
+    def run(
+        *args: str, cwd: Path | None = None, timeout: float = 300
+    ) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [sys.executable, "-m", "simfc.cli", *args],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
+            cwd=cwd,
+        )
+
+    return run

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import tomllib
 from importlib.metadata import entry_points
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -19,18 +18,6 @@ from simfc import scenario as sc
 COLUMNS = ["t", "id", "x", "y", "z", "vx", "vy", "vz"]
 
 
-def simfc(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    """Run the command in a fresh interpreter, as a user would."""
-    return subprocess.run(
-        [sys.executable, "-m", "simfc.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-        cwd=cwd,
-    )
-
-
 def test_console_script_points_at_main() -> None:
     (ep,) = entry_points(group="console_scripts", name="simfc")
     assert ep.value == "simfc.cli:main"
@@ -38,9 +25,9 @@ def test_console_script_points_at_main() -> None:
 
 
 @pytest.mark.slow  # two whole line flights in fresh interpreters
-def test_run_writes_the_three_files_and_reruns_identically(tmp_path: Path) -> None:
+def test_run_writes_the_three_files_and_reruns_identically(tmp_path: Path, simfc_cli: Any) -> None:
     out = tmp_path / "run"
-    p = simfc("run", "line", "--out", str(out))
+    p = simfc_cli("run", "line", "--out", str(out))
     assert p.returncode == 0, p.stderr
     assert "Traceback" not in p.stderr
     assert sorted(f.name for f in out.iterdir()) == [
@@ -73,22 +60,22 @@ def test_run_writes_the_three_files_and_reruns_identically(tmp_path: Path) -> No
     assert again == sc.load("line")
     # ... and running it gives byte-identical metrics
     out2 = tmp_path / "rerun"
-    p = simfc("run", str(out / "scenario.toml"), "--out", str(out2), "--quiet")
+    p = simfc_cli("run", str(out / "scenario.toml"), "--out", str(out2), "--quiet")
     assert p.returncode == 0, p.stderr
     assert p.stdout == ""  # --quiet
     assert (out2 / "metrics.json").read_bytes() == (out / "metrics.json").read_bytes()
 
 
-def test_scenarios_lists_the_builtins() -> None:
-    p = simfc("scenarios")
+def test_scenarios_lists_the_builtins(simfc_cli: Any) -> None:
+    p = simfc_cli("scenarios")
     assert p.returncode == 0, p.stderr
     names = [line.split()[0] for line in p.stdout.splitlines() if line.strip()]
     assert {"line", "circle"} <= set(names)
 
 
 @pytest.mark.parametrize("name", ["line", "circle"])
-def test_show_prints_toml_that_validates(name: str) -> None:
-    p = simfc("show", name)
+def test_show_prints_toml_that_validates(name: str, simfc_cli: Any) -> None:
+    p = simfc_cli("show", name)
     assert p.returncode == 0, p.stderr
     assert sc.validate(tomllib.loads(p.stdout)) == sc.load(name)
 
@@ -156,9 +143,11 @@ def _bad_case(tmp_path: Path, case: str) -> tuple[list[str], Path, str]:
 
 
 @pytest.mark.parametrize("case", sorted(BAD_INPUTS))
-def test_bad_input_one_line_exit_2_nothing_written(tmp_path: Path, case: str) -> None:
+def test_bad_input_one_line_exit_2_nothing_written(
+    tmp_path: Path, case: str, simfc_cli: Any
+) -> None:
     argv, out, field = _bad_case(tmp_path, case)
-    p = simfc(*argv, cwd=tmp_path)
+    p = simfc_cli(*argv, cwd=tmp_path)
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1, p.stderr
@@ -194,9 +183,9 @@ def test_bad_input_in_process(
     ],
 )
 def test_other_bad_commands_exit_2_with_one_line(
-    tmp_path: Path, argv: list[str], field: str
+    tmp_path: Path, argv: list[str], field: str, simfc_cli: Any
 ) -> None:
-    p = simfc(*argv, cwd=tmp_path)
+    p = simfc_cli(*argv, cwd=tmp_path)
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and field in lines[0], p.stderr

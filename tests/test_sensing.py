@@ -139,16 +139,11 @@ def test_threat_set_by_rss_in_the_observation() -> None:
         ("sensing.rss.ewma_weight=0", "sensing.rss.ewma_weight"),
     ],
 )
-def test_bad_sensing_and_network_input_is_one_line(override: str, field: str, tmp_path) -> None:  # type: ignore[no-untyped-def]
-    import subprocess
-    import sys
-
+def test_bad_sensing_and_network_input_is_one_line(
+    override: str, field: str, tmp_path, simfc_cli
+) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / "o"
-    p = subprocess.run(
-        [sys.executable, "-m", "simfc.cli", "run", "line", "--set", override, "--out", str(out)],
-        capture_output=True,
-        text=True,
-    )
+    p = simfc_cli("run", "line", "--set", override, "--out", str(out))
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and field in lines[0] and "Traceback" not in p.stderr

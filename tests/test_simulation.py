@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -250,23 +248,13 @@ def test_same_seed_same_metrics_in_process(make_scenario) -> None:
     assert metrics_json(c.metrics) != metrics_json(a.metrics)
 
 
-def run_cli_subprocess(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "simfc.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-
-
 @pytest.mark.slow  # five runs, three of them in fresh interpreters
-def test_same_seed_byte_identical_metrics_across_processes(tmp_path: Path) -> None:
+def test_same_seed_byte_identical_metrics_across_processes(tmp_path: Path, simfc_cli: Any) -> None:
     # the line scenario with every default (wind, sensing, network), cut to 30 s to stay fast
     short = ["--set", "scenario.duration_s=30"]
     outs = [tmp_path / "a", tmp_path / "b"]
     for out in outs:
-        p = run_cli_subprocess("run", "line", "--out", str(out), "--quiet", *short)
+        p = simfc_cli("run", "line", "--out", str(out), "--quiet", *short)
         assert p.returncode == 0, p.stderr
     first = (outs[0] / "metrics.json").read_bytes()
     assert first == (outs[1] / "metrics.json").read_bytes()
@@ -276,7 +264,7 @@ def test_same_seed_byte_identical_metrics_across_processes(tmp_path: Path) -> No
     write_run(tmp_path / "d", simulate(sc.load("line", ["scenario.duration_s=30"])))
     assert (tmp_path / "d" / "metrics.json").read_bytes() == first
     # a different seed gives different numbers
-    p = run_cli_subprocess(
+    p = simfc_cli(
         "run", "line", "--out", str(tmp_path / "e"), "--quiet", *short, "--set", "scenario.seed=2"
     )
     assert p.returncode == 0, p.stderr

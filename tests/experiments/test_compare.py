@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -16,16 +15,6 @@ from simfc.experiments.compare import compare_backends
 from simfc.simulation import simulate
 
 SHORT = ["scenario.duration_s=15", "pingall.start_s=2"]
-
-
-def cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "simfc.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
 
 
 def test_means_and_differences_are_those_of_the_runs() -> None:
@@ -57,9 +46,11 @@ def test_means_and_differences_are_those_of_the_runs() -> None:
     assert ideal["status_delay_ms"] < r["mean"]["channel"]["status_delay_ms"]
 
 
-def test_the_command_prints_the_table_and_writes_compare_json(tmp_path: Path) -> None:
+def test_the_command_prints_the_table_and_writes_compare_json(
+    tmp_path: Path, simfc_cli: Any
+) -> None:
     sets = [x for s in SHORT for x in ("--set", s)]
-    p = cli("compare-backends", "line", "--backends", "ideal,channel", "--seeds", "1",
+    p = simfc_cli("compare-backends", "line", "--backends", "ideal,channel", "--seeds", "1",
             "--out", str(tmp_path), *sets)  # fmt: skip
     assert p.returncode == 0, p.stderr
     assert "ideal vs channel" in p.stdout and "NTAD" in p.stdout
@@ -78,8 +69,10 @@ def test_the_command_prints_the_table_and_writes_compare_json(tmp_path: Path) ->
         (["--set", "pingall.pattern=sideways"], "pingall.pattern"),
     ],
 )
-def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, args: list[str], field: str) -> None:
-    p = cli("compare-backends", "line", "--out", str(tmp_path / "out"), *args)
+def test_bad_input_is_one_line_and_exit_2(
+    tmp_path: Path, args: list[str], field: str, simfc_cli: Any
+) -> None:
+    p = simfc_cli("compare-backends", "line", "--out", str(tmp_path / "out"), *args)
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and field in lines[0], p.stderr

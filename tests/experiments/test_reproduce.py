@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import csv
 import math
-import subprocess
-import sys
 from pathlib import Path
+from typing import Any
 
 import pyarrow.parquet as pq
 import pytest
@@ -84,71 +83,36 @@ def test_rerun_resumes_from_the_ledger(rep) -> None:  # type: ignore[no-untyped-
     ]
 
 
-def test_bad_reproduce_input_is_one_line(tmp_path: Path) -> None:
+def test_bad_reproduce_input_is_one_line(tmp_path: Path, simfc_cli: Any) -> None:
     for args in (
         ["table9"],
         ["--seeds", "0"],
         ["table4", "--controllers", "simfc,nope"],
         ["--backend", "carrier-pigeon"],
     ):
-        p = subprocess.run(
-            [sys.executable, "-m", "simfc.cli", "reproduce", *args, "--out", str(tmp_path / "o")],
-            capture_output=True,
-            text=True,
-        )
+        p = simfc_cli("reproduce", *args, "--out", str(tmp_path / "o"))
         assert p.returncode == 2, (args, p.stderr)
         assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
         assert not (tmp_path / "o").exists()
 
 
-def test_set_reaches_every_run_and_failures_exit_1(tmp_path: Path) -> None:
+def test_set_reaches_every_run_and_failures_exit_1(tmp_path: Path, simfc_cli: Any) -> None:
     """``--set`` applies to every run; runs that fail leave empty cells and exit status 1."""
-    ok = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "simfc.cli",
-            "reproduce",
-            "table2",
-            "--seeds",
-            "1",
-            "--backend",
-            "ideal",
-            "--set",
-            "scenario.duration_s=5",
-            "--quiet",
-            "--out",
-            str(tmp_path / "a"),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    common = ("reproduce", "table2", "--seeds", "1", "--backend", "ideal", "--quiet")
+    ok = simfc_cli(*common, "--set", "scenario.duration_s=5", "--out", str(tmp_path / "a"))
     assert ok.returncode == 0, ok.stderr
     rows = list(csv.DictReader((tmp_path / "a" / "table2_totals.csv").read_text().splitlines()))
     assert all(
         float(r["NAAD_m_per_s_mean"]) * 5.0 == pytest.approx(float(r["NTAD_m_mean"])) for r in rows
     )  # NAAD = NTAD / 5 s: the runs were 5 s long
-    bad = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "simfc.cli",
-            "reproduce",
-            "table2",
-            "--seeds",
-            "1",
-            "--backend",
-            "ideal",
-            "--quiet",
-            "--set",
-            'trajectory.kind="track"',
-            "--set",
-            'trajectory.file="missing.csv"',
-            "--out",
-            str(tmp_path / "b"),
-        ],
-        capture_output=True,
-        text=True,
+    bad = simfc_cli(
+        *common,
+        "--set",
+        'trajectory.kind="track"',
+        "--set",
+        'trajectory.file="missing.csv"',
+        "--out",
+        str(tmp_path / "b"),
     )
     assert bad.returncode in (1, 2), bad.stderr
     assert "Traceback" not in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
