@@ -161,46 +161,31 @@ class Load:
             rx_dst=rx_dst.astype(np.int64),
         )
 
+    def _broadcasts(
+        self,
+        t: float,
+        senders: np.ndarray,
+        receivers: dict[int, np.ndarray],
+        kind: int,
+        size: int,
+    ) -> Transmissions:
+        """One broadcast per sender at ``t``, to ``receivers[sender]``."""
+        if not len(senders):
+            return Transmissions()
+        dsts = [receivers[i] for i in senders.tolist()]
+        rows = np.repeat(np.arange(len(senders)), [len(d) for d in dsts])
+        return self._table(
+            np.full(len(senders), t), senders, kind, size, True, rows, np.concatenate(dsts)
+        )
+
     def messages(self, t: float) -> Transmissions:
         parts: list[Transmissions] = []
-        # status: each leader to its followers
+        # status: each leader to its followers; beacon: each follower to its radio cell
         lead = self.leaders[self._fires(t, self.phase_status[self.leaders], STATUS_S)]
-        if len(lead):
-            rows, dsts = [], []
-            for k, j in enumerate(lead.tolist()):
-                kids = np.flatnonzero(self.parent == j)
-                rows.append(np.full(len(kids), k))
-                dsts.append(kids)
-            parts.append(
-                self._table(
-                    np.full(len(lead), t),
-                    lead,
-                    MsgKind.STATUS,
-                    STATUS_BYTES,
-                    True,
-                    np.concatenate(rows),
-                    np.concatenate(dsts),
-                )
-            )
-        # beacon: each follower to its leader and siblings
+        kids = {j: np.flatnonzero(self.parent == j) for j in lead.tolist()}
+        parts.append(self._broadcasts(t, lead, kids, MsgKind.STATUS, STATUS_BYTES))
         fol = self.followers[self._fires(t, self.phase_beacon[self.followers], BEACON_S)]
-        if len(fol):
-            rows, dsts = [], []
-            for k, i in enumerate(fol.tolist()):
-                cell = self.cell[i]
-                rows.append(np.full(len(cell), k))
-                dsts.append(cell)
-            parts.append(
-                self._table(
-                    np.full(len(fol), t),
-                    fol,
-                    MsgKind.BEACON,
-                    BEACON_BYTES,
-                    True,
-                    np.concatenate(rows),
-                    np.concatenate(dsts),
-                )
-            )
+        parts.append(self._broadcasts(t, fol, self.cell, MsgKind.BEACON, BEACON_BYTES))
         if self.ping:
             # replies to the requests that arrived in the previous period
             for req_src, req_dst, t_arr in self.replies:
