@@ -28,9 +28,15 @@ from __future__ import annotations
 import numpy as np
 
 from simfc.controllers import ControllerSpec
-from simfc.controllers.base import FloatArray, FlockingParams, IntArray, Observation
+from simfc.controllers.base import (
+    FloatArray,
+    FlockingParams,
+    IntArray,
+    Observation,
+    horizontal_command,
+)
 from simfc.controllers.simfc import predict_leader
-from simfc.dynamics import clip_norm
+from simfc.vec import norm_rows
 
 DESIRED_FRACTION = 0.25  # D = r1 + DESIRED_FRACTION (r2 - r1)
 
@@ -45,16 +51,12 @@ def repulsion_range(params: FlockingParams) -> float:
     return 0.5 * (params.r1 + desired_distance(params))
 
 
-def _norms(v: FloatArray) -> FloatArray:
-    return np.sqrt(np.einsum("ij,ij->i", v, v))
-
-
 def attraction(offset: FloatArray, D: float, k1: float) -> FloatArray:
     """``-k1 dphi_att/dq_i`` ``(n, 3)`` for ``offset = q_i - q_L``: toward L beyond ``D``.
 
     Its magnitude is ``2 k1 (d_iL - D)`` beyond ``D`` and 0 inside.
     """
-    d = _norms(offset)
+    d = norm_rows(offset)
     mag = np.where(d > D, 2.0 * k1 * (d - D), 0.0)
     scale = np.divide(mag, d, out=np.zeros_like(d), where=d > 0.0)
     return -offset * scale[:, None]
@@ -72,7 +74,7 @@ def repulsion(n: int, pair_i: IntArray, offset: FloatArray, rho: float, k2: floa
     out = np.zeros((n, 3))
     if len(pair_i) == 0:
         return out
-    d = _norms(offset)
+    d = norm_rows(offset)
     mag = np.where(d < rho, 2.0 * k2 * (rho - d), 0.0)
     scale = np.divide(mag, d, out=np.zeros_like(d), where=d > 0.0)
     np.add.at(out, pair_i, offset * scale[:, None])
@@ -84,10 +86,7 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
     qL, vL = predict_leader(obs)
     v = vL + attraction(obs.pos - qL, desired_distance(params), params.k1)
     v += repulsion(obs.n, obs.pair_i, obs.pair_offset, repulsion_range(params), params.k2)
-    v[:, 2] = 0.0
-    out = clip_norm(v, params.v_max)
-    out[~obs.has_leader] = 0.0
-    return out
+    return horizontal_command(v, obs, params.v_max)
 
 
 def _link_range(params: FlockingParams) -> float:

@@ -15,6 +15,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from simfc.dynamics import clip_norm
 from simfc.scenario import FlockingSection
 
 FloatArray = NDArray[np.float64]
@@ -83,3 +84,12 @@ class Controller(Protocol):
     """The controller signature."""
 
     def __call__(self, obs: Observation, params: FlockingParams) -> FloatArray: ...
+
+
+def horizontal_command(v: FloatArray, obs: Observation, v_max: float) -> FloatArray:
+    """A baseline's last step: drop the vertical part (the dynamics hold each layer's
+    altitude), clip the speed to ``v_max``, zero the rows without leader knowledge."""
+    v[:, 2] = 0.0
+    out = clip_norm(v, v_max)
+    out[~obs.has_leader] = 0.0
+    return out

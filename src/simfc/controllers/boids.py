@@ -24,9 +24,15 @@ from __future__ import annotations
 import numpy as np
 
 from simfc.controllers import ControllerSpec
-from simfc.controllers.base import FloatArray, FlockingParams, IntArray, Observation
+from simfc.controllers.base import (
+    FloatArray,
+    FlockingParams,
+    IntArray,
+    Observation,
+    horizontal_command,
+)
 from simfc.controllers.simfc import predict_leader
-from simfc.dynamics import clip_norm
+from simfc.vec import norm_rows
 
 SEPARATION_FRACTION = 0.25  # D = r1 + SEPARATION_FRACTION (r2 - r1)
 NEIGHBOR_FACTOR = 2.0  # R = NEIGHBOR_FACTOR D
@@ -43,10 +49,6 @@ def separation_distance(params: FlockingParams) -> float:
 def neighbor_radius(params: FlockingParams) -> float:
     """``R``: the radius within which a UAV sees its flockmates (m)."""
     return NEIGHBOR_FACTOR * separation_distance(params)
-
-
-def _norms(v: FloatArray) -> FloatArray:
-    return np.sqrt(np.einsum("ij,ij->i", v, v))
 
 
 def _pair_mean(n: int, pair_i: IntArray, values: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -72,7 +74,7 @@ def separation(n: int, pair_i: IntArray, offset: FloatArray, D: float, gain: flo
     out = np.zeros((n, 3))
     if len(pair_i) == 0:
         return out
-    d = _norms(offset)
+    d = norm_rows(offset)
     mag = np.where(d < D, gain * (D - d), 0.0)
     scale = np.divide(mag, d, out=np.zeros_like(d), where=d > 0.0)
     np.add.at(out, pair_i, offset * scale[:, None])
@@ -92,7 +94,7 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
     D = separation_distance(params)
     n = obs.n
     qL, vL = predict_leader(obs)
-    keep = _norms(obs.pair_offset) < neighbor_radius(params) if len(obs.pair_i) else None
+    keep = norm_rows(obs.pair_offset) < neighbor_radius(params) if len(obs.pair_i) else None
     pi = obs.pair_i if keep is None else obs.pair_i[keep]
     off = obs.pair_offset if keep is None else obs.pair_offset[keep]
     pv = obs.pair_vel if keep is None else obs.pair_vel[keep]
@@ -100,10 +102,7 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
     v += cohesion(n, pi, off, COHESION_GAIN)
     v += separation(n, pi, off, D, params.k2)
     v += alignment(n, pi, pv, obs.vel, ALIGNMENT_GAIN)
-    v[:, 2] = 0.0
-    out = clip_norm(v, params.v_max)
-    out[~obs.has_leader] = 0.0
-    return out
+    return horizontal_command(v, obs, params.v_max)
 
 
 SPEC = ControllerSpec(

@@ -37,10 +37,16 @@ import math
 import numpy as np
 
 from simfc.controllers import ControllerSpec
-from simfc.controllers.base import FloatArray, FlockingParams, IntArray, Observation
+from simfc.controllers.base import (
+    FloatArray,
+    FlockingParams,
+    IntArray,
+    Observation,
+    horizontal_command,
+)
 from simfc.controllers.simfc import predict_leader
-from simfc.dynamics import clip_norm
 from simfc.scenario import DEFAULT_T0_S
+from simfc.vec import dot_rows
 
 DESIRED_FRACTION = 0.25  # d = r1 + DESIRED_FRACTION (r2 - r1)
 RANGE_FACTOR = 1.2  # r = RANGE_FACTOR d (Olfati-Saber's kappa)
@@ -65,7 +71,7 @@ def interaction_range(params: FlockingParams) -> float:
 
 def sigma_norm(z: FloatArray, eps: float = EPS) -> FloatArray:
     """``||z||_s`` of each row of ``z`` ``(p, k)``, shape ``(p,)``."""
-    return (np.sqrt(1.0 + eps * np.einsum("ij,ij->i", z, z)) - 1.0) / eps
+    return (np.sqrt(1.0 + eps * dot_rows(z, z)) - 1.0) / eps
 
 
 def sigma_norm_scalar(x: float, eps: float = EPS) -> float:
@@ -75,7 +81,7 @@ def sigma_norm_scalar(x: float, eps: float = EPS) -> float:
 
 def sigma_grad(z: FloatArray, eps: float = EPS) -> FloatArray:
     """``sigma_eps(z) = grad ||z||_s = z / sqrt(1 + eps |z|^2)``, row-wise ``(p, k)``."""
-    return z / np.sqrt(1.0 + eps * np.einsum("ij,ij->i", z, z))[:, None]
+    return z / np.sqrt(1.0 + eps * dot_rows(z, z))[:, None]
 
 
 def bump(z: FloatArray, h: float = H_ALPHA) -> FloatArray:
@@ -143,7 +149,7 @@ def acceleration(obs: Observation, params: FlockingParams) -> FloatArray:
     r = interaction_range(params)
     n = obs.n
     if len(obs.pair_i):
-        keep = np.einsum("ij,ij->i", obs.pair_offset, obs.pair_offset) < r * r
+        keep = dot_rows(obs.pair_offset, obs.pair_offset) < r * r
         grad, cons = alpha_terms(
             n,
             obs.pair_i[keep],
@@ -161,10 +167,7 @@ def acceleration(obs: Observation, params: FlockingParams) -> FloatArray:
 def control(obs: Observation, params: FlockingParams) -> FloatArray:
     """The target velocity ``v_i + u_i DT`` ``(n, 3)`` (horizontal, clipped to v_max)."""
     v = obs.vel + DT * acceleration(obs, params)
-    v[:, 2] = 0.0
-    out = clip_norm(v, params.v_max)
-    out[~obs.has_leader] = 0.0
-    return out
+    return horizontal_command(v, obs, params.v_max)
 
 
 SPEC = ControllerSpec(
