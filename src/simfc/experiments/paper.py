@@ -141,21 +141,11 @@ def table2(results: dict[str, dict[str, Any]], runs: list[Run]) -> tuple[Table, 
     """Table 2 (pairs) and its network totals, from the (3 s, 5 s) runs of Table 3."""
     pairs = Table("table2", ["TAD_m", "AAD_m_per_s", "MAD_m", "EECR_percent"])
     totals = Table("table2_totals", ["NTAD_m", "NAAD_m_per_s"])
-    chosen = [
-        r
-        for r in runs
-        if r.key.startswith("t3/")
-        and r.labels["T21_s"] == 3.0
-        and r.labels["T22_s"] == 5.0
-        and r.key in results
-    ]
     for p in paper_table("table2_metrics_by_trajectory"):
         traj = p["trajectory"]
         vals: dict[str, list[float | None]] = {c: [] for c in pairs.columns}
-        for r in chosen:
-            if r.labels["trajectory"] != traj:
-                continue
-            for pm in results[r.key]["pairs"]:
+        for m in _finished(results, runs, "t3/", trajectory=traj, T21_s=3.0, T22_s=5.0):
+            for pm in m["pairs"]:
                 if pm["follower"] == p["follower"] and pm["leader"] == p["leader"]:
                     vals["TAD_m"].append(pm["TAD"])
                     vals["AAD_m_per_s"].append(pm["AAD"])
@@ -167,7 +157,7 @@ def table2(results: dict[str, dict[str, Any]], runs: list[Run]) -> tuple[Table, 
         pairs.rows.append(row)
     for p in paper_table("table2_network_totals"):
         traj = p["trajectory"]
-        mine = [results[r.key] for r in chosen if r.labels["trajectory"] == traj]
+        mine = _finished(results, runs, "t3/", trajectory=traj, T21_s=3.0, T22_s=5.0)
         row = {"trajectory": traj}
         _cell(row, "NTAD_m", float(p["NTAD_m"]), [m["NTAD"] for m in mine])
         _cell(row, "NAAD_m_per_s", float(p["NAAD_m_per_s"]), [m["NAAD"] for m in mine])
@@ -175,19 +165,24 @@ def table2(results: dict[str, dict[str, Any]], runs: list[Run]) -> tuple[Table, 
     return pairs, totals
 
 
+def _finished(
+    results: dict[str, dict[str, Any]], runs: list[Run], prefix: str, **labels: Any
+) -> list[dict[str, Any]]:
+    """The metrics of the finished runs of one table (key ``prefix``) with these labels."""
+    return [
+        results[r.key]
+        for r in runs
+        if r.key.startswith(prefix)
+        and r.key in results
+        and all(r.labels[k] == v for k, v in labels.items())
+    ]
+
+
 def table3(results: dict[str, dict[str, Any]], runs: list[Run]) -> Table:
     t = Table("table3", ["NTAD_m", "NAAD_m_per_s", "NLP_packets"])
     for p in paper_table("table3_broadcast_periods"):
         T21, T22, traj = float(p["T21_s"]), float(p["T22_s"]), p["trajectory"]
-        mine = [
-            results[r.key]
-            for r in runs
-            if r.key.startswith("t3/")
-            and r.key in results
-            and r.labels["trajectory"] == traj
-            and r.labels["T21_s"] == T21
-            and r.labels["T22_s"] == T22
-        ]
+        mine = _finished(results, runs, "t3/", trajectory=traj, T21_s=T21, T22_s=T22)
         row: dict[str, Any] = {"T21_s": T21, "T22_s": T22, "trajectory": traj}
         _cell(row, "NTAD_m", float(p["NTAD_m"]), [m["NTAD"] for m in mine])
         _cell(row, "NAAD_m_per_s", float(p["NAAD_m_per_s"]), [m["NAAD"] for m in mine])
@@ -203,14 +198,7 @@ def table4(results: dict[str, dict[str, Any]], runs: list[Run], controllers: lis
     }
     for ctrl in controllers:
         for n in TABLE4_SIZES:
-            mine = [
-                results[r.key]
-                for r in runs
-                if r.key.startswith("t4/")
-                and r.key in results
-                and r.labels["method"] == ctrl
-                and r.labels["number_of_uavs"] == n
-            ]
+            mine = _finished(results, runs, "t4/", method=ctrl, number_of_uavs=n)
             p = paper.get((n, PAPER_METHOD.get(ctrl, "")))
             row: dict[str, Any] = {"number_of_uavs": n, "method": ctrl}
             _cell(row, "NTAD_m", float(p["NTAD_m"]) if p else None, [m["NTAD"] for m in mine])
