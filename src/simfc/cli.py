@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from simfc.errors import InputError
+from simfc.errors import InputError, add_overrides
 
 EXIT_INPUT = 2
 
@@ -29,14 +29,7 @@ def _add_run(sub: Any) -> None:
     p.add_argument(
         "--out", type=Path, default=None, help="output folder (default: runs/NAME-seedSEED)"
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario key, e.g. --set timing.T0_s=0.2 (repeatable)",
-    )
+    add_overrides(p, "override a scenario key, e.g. --set timing.T0_s=0.2 (repeatable)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
@@ -70,14 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "--dask", default=None, metavar="tcp://HOST:PORT", help="run on a Dask scheduler"
     )
-    rp.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a key in every run (repeatable)",
-    )
+    add_overrides(rp, "override a key in every run (repeatable)")
     rp.add_argument("--quiet", action="store_true")
     cb = sub.add_parser(
         "compare-backends", help="run a scenario on two network backends and compare them"
@@ -85,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     cb.add_argument("scenario", help="a built-in scenario name or a TOML file")
     cb.add_argument("--seeds", type=int, default=3)
     cb.add_argument("--backends", default="channel,ns3", help="two backends (default channel,ns3)")
-    cb.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    add_overrides(cb, "override a key in every run (repeatable)")
     cb.add_argument("--out", type=Path, default=None, help="also write DIR/compare.json")
     return parser
 

@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from simfc.errors import InputError, positive_number
+from simfc.errors import InputError, add_overrides, positive_number
 from simfc.field.frames import DEFAULT_REF, Reference
 
 DEFAULT_RADIO = "udp://239.255.76.67:14650"
@@ -31,14 +31,7 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="swarm reference point (deg, deg, m MSL) of the common ENU frame "
         "(default: ArduPilot SITL's home)",
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario key (repeatable)",
-    )
+    add_overrides(p, "override a scenario key (repeatable)")
 
 
 def add_field_commands(subparsers: Any) -> None:
