@@ -32,6 +32,32 @@ def _ports() -> tuple[int, int]:
     return free_base(4, 10), free_base(4, 1, socket.SOCK_DGRAM)
 
 
+def _swarm_up(
+    mav: int, radio: int, out: Path, duration: float, speed: float, timeout: float
+) -> list[str]:
+    """``swarm up prototype`` on simulated vehicles at these loopback port bases."""
+    return [
+        "swarm",
+        "up",
+        "prototype",
+        "--vehicles",
+        "sim",
+        "--mavlink-base",
+        f"tcp:127.0.0.1:{mav}",
+        "--radio-base",
+        f"127.0.0.1:{radio}",
+        "--out",
+        str(out),
+        "--duration",
+        f"{duration:g}",
+        "--speed",
+        f"{speed:g}",
+        "--quiet",
+        "--timeout",
+        f"{timeout:g}",
+    ]
+
+
 def _flight(path: Path) -> dict[str, np.ndarray]:
     t = pq.read_table(path)
     return {c: np.asarray(t.column(c).to_pylist()) for c in t.column_names}
@@ -71,27 +97,7 @@ def _wait(cond: Any, timeout_s: float, what: str) -> None:
 def test_swarm_up_prototype(tmp_path: Path) -> None:
     mav, radio = _ports()
     out = tmp_path / "run"
-    proc = run_cli(
-        "swarm",
-        "up",
-        "prototype",
-        "--vehicles",
-        "sim",
-        "--mavlink-base",
-        f"tcp:127.0.0.1:{mav}",
-        "--radio-base",
-        f"127.0.0.1:{radio}",
-        "--out",
-        str(out),
-        "--duration",
-        "60",
-        "--speed",
-        "10",
-        "--quiet",
-        "--timeout",
-        "100",
-        timeout=150,
-    )
+    proc = run_cli(*_swarm_up(mav, radio, out, duration=60, speed=10, timeout=100), timeout=150)
     assert proc.returncode == 0, proc.stderr + "".join(
         p.read_text()[-2000:] for p in sorted((out / "proc").glob("*.log"))
     )
@@ -159,24 +165,7 @@ def test_killed_leader_its_follower_holds_then_swarm_down(tmp_path: Path) -> Non
     up = subprocess.Popen(
         [
             *CLI,
-            "swarm",
-            "up",
-            "prototype",
-            "--vehicles",
-            "sim",
-            "--mavlink-base",
-            f"tcp:127.0.0.1:{mav}",
-            "--radio-base",
-            f"127.0.0.1:{radio}",
-            "--out",
-            str(out),
-            "--duration",
-            "600",
-            "--speed",
-            "5",
-            "--quiet",
-            "--timeout",
-            "120",
+            *_swarm_up(mav, radio, out, duration=600, speed=5, timeout=120),
             "--set",
             "sensing.leader_timeout_s=5",
         ],
