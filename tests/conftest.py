@@ -24,6 +24,14 @@ from simfc import scenario as sc
 settings.register_profile("simfc", deadline=None, derandomize=True, max_examples=100)
 settings.load_profile("simfc")
 
+# The paper's separation scheme and the earlier radio model: siblings only, one 5 GHz channel
+# per cluster, every UAV on one control tick (tests of mechanisms calibrated on that model).
+PAPER_SCHEME = (
+    "flocking.threat_scope=siblings",
+    "network.channel.channel_plan=per-cluster",
+    "network.tick_spread_s=0",
+)
+
 TINY: dict[str, Any] = {
     "scenario": {"name": "tiny", "seed": 7},
     "swarm": {"shape": [2, 2], "layer_altitude_m": [100.0, 90.0]},

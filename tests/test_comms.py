@@ -7,6 +7,7 @@ from typing import ClassVar
 import numpy as np
 import pytest
 
+from conftest import PAPER_SCHEME
 from simfc import network
 from simfc.network.base import Deliveries, Transmissions
 from simfc.results import metrics_json
@@ -17,14 +18,17 @@ class VoidNetwork:
     """A backend that loses everything (a test double)."""
 
     waits: ClassVar[list[np.ndarray]] = []  # each message's departure after its tick (s)
+    senders: ClassVar[list[np.ndarray]] = []  # ... and its sender
 
     def __init__(self, *args: object) -> None:
         self.offered = 0
         VoidNetwork.waits = []
+        VoidNetwork.senders = []
 
     def step(self, t: float, dt: float, pos: np.ndarray, tx: Transmissions) -> Deliveries:
         self.offered += len(tx.rx_msg)
         VoidNetwork.waits.append(tx.t_sent - t)
+        VoidNetwork.senders.append(tx.src.copy())
         return Deliveries()
 
     def stats(self) -> dict[str, int]:
@@ -114,11 +118,39 @@ def test_pingall_counts_with_ideal_and_void_networks(make_scenario) -> None:  # 
     assert lost["network"]["offered"] > 0
 
 
+def test_each_uav_ticks_at_its_own_fixed_phase(make_scenario) -> None:  # type: ignore[no-untyped-def]
+    """``network.tick_spread_s``: every message of a UAV leaves the same U[0, spread) after
+    the common tick, the UAVs' phases differ, and the same seed draws the same phases."""
+
+    def phases(seed: int) -> dict[int, set[float]]:
+        simulate(
+            make_scenario(
+                "network.backend=void",
+                "pingall.start_s=0",
+                "network.send_jitter_s=0",
+                "network.tick_spread_s=0.05",
+                f"scenario.seed={seed}",
+            )
+        )
+        waits = np.concatenate(VoidNetwork.waits)
+        src = np.concatenate(VoidNetwork.senders)
+        return {int(i): set(np.round(waits[src == i], 12).tolist()) for i in np.unique(src)}
+
+    a = phases(1)
+    assert len(a) == 6 and all(len(v) == 1 for v in a.values())
+    values = [next(iter(v)) for v in a.values()]
+    assert all(0.0 <= w < 0.05 for w in values) and len(set(values)) == 6
+    assert phases(1) == a and phases(2) != a
+
+
 @pytest.mark.parametrize("jitter", [0.0, 0.002, 0.03])
 def test_messages_leave_their_uav_within_the_send_jitter(make_scenario, jitter: float) -> None:  # type: ignore[no-untyped-def]
     simulate(
         make_scenario(
-            "network.backend=void", "pingall.start_s=0", f"network.send_jitter_s={jitter}"
+            "network.backend=void",
+            "pingall.start_s=0",
+            f"network.send_jitter_s={jitter}",
+            "network.tick_spread_s=0",
         )
     )
     waits = np.concatenate(VoidNetwork.waits)
@@ -217,6 +249,7 @@ def test_more_offered_load_means_more_collisions_and_lost_pings() -> None:
                     f"pingall.interval_s={interval}",
                     "pingall.start_s=2",
                     "scenario.duration_s=12",
+                    *PAPER_SCHEME,
                 ],
             )
         ).metrics
@@ -262,7 +295,7 @@ def test_ping_bursts_cost_status_broadcasts_on_the_period_timeline() -> None:
     """Every UAV pinging all its peers at once (the all-pairs stress) makes a period's frames
     wait for each other; on the period's timeline (a cluster is a carrier-sense clique) the
     waiting broadcasts meet each other in backoff slots, as ns-3 shows (docs/REPRODUCTION.md).
-    The mean field alone spreads the burst over the period and loses none."""
+    The mean field alone spreads the burst over the period and loses far fewer."""
     from simfc import scenario as sc
 
     def status(timeline: bool) -> float:
@@ -275,11 +308,15 @@ def test_ping_bursts_cost_status_broadcasts_on_the_period_timeline() -> None:
                     "pingall.start_s=2",
                     "scenario.duration_s=10",
                     f"network.channel.burst_timeline={str(timeline).lower()}",
+                    *PAPER_SCHEME,
                 ],
             )
         ).metrics
         assert m["messages"]["ping_request"]["delivery_ratio"] > 0.99  # unicasts retry
         return float(m["messages"]["status"]["delivery_ratio"])
 
-    assert status(False) > 0.99
-    assert status(True) < 0.9
+    # the start formation keeps every cluster inside r2, so the whole swarm is within carrier
+    # sense: the mean field loses some statuses too, the timeline many more
+    mean_field, timeline = status(False), status(True)
+    assert mean_field > 0.85
+    assert timeline < mean_field - 0.15

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -55,13 +56,37 @@ def test_first_order_lag_and_trapezoid_rule() -> None:
     # a small change (below the acceleration limit): v_new = v + (dt / tau)(v_cmd - v)
     pos = np.array([[1.0, 2.0, 100.0]])
     vel = np.array([[10.0, 0.0, 0.0]])
-    cmd = np.array([[10.5, 0.5, 7.0]])  # the vertical part is replaced by the altitude hold
+    cmd = np.array([[10.5, 0.5, 0.0]])
     new_pos, new_vel = dynamics.step(
         VEH, 15.0, pos, vel, cmd, np.array([100.0]), np.zeros((1, 2)), DT
     )
     k = DT / VEH.tau_s
     np.testing.assert_allclose(new_vel[0], [10.0 + 0.5 * k, 0.5 * k, 0.0], rtol=1e-12)
     np.testing.assert_allclose(new_pos[0], pos[0] + 0.5 * DT * (vel[0] + new_vel[0]))
+
+
+def test_a_vertical_command_holds_the_uav_off_its_layer() -> None:
+    """A vertical command v rides on the altitude hold: the UAV settles v / gain metres off
+    its layer (the vertical resolution of the layer separation scheme), and returns."""
+    pos = np.array([[0.0, 0.0, 100.0]])
+    vel = np.zeros((1, 3))
+    for _ in range(300):
+        pos, vel = dynamics.step(
+            VEH,
+            15.0,
+            pos,
+            vel,
+            np.array([[0.0, 0.0, -3.0]]),
+            np.array([100.0]),
+            np.zeros((1, 2)),
+            DT,
+        )
+    assert pos[0, 2] == pytest.approx(100.0 - 3.0 / VEH.altitude_gain_per_s, abs=1e-6)
+    for _ in range(300):
+        pos, vel = dynamics.step(
+            VEH, 15.0, pos, vel, np.zeros((1, 3)), np.array([100.0]), np.zeros((1, 2)), DT
+        )
+    assert pos[0, 2] == pytest.approx(100.0, abs=1e-6)
 
 
 def test_the_vehicle_converges_to_a_steady_command() -> None:

@@ -186,7 +186,7 @@ def test_threat_avoidance_separates_siblings_that_start_too_close(tiny_raw) -> N
                 {"id": "C", "layer": 2, "follows": "A", "position_m": [1.0, 20.0]},
             ]
         }
-        raw["flocking"] = {**raw["flocking"], "k2": k2}
+        raw["flocking"] = {**raw["flocking"], "k2": k2, "threat_scope": "siblings"}
         # ideal knowledge: this is about eq (5) in the closed loop, not about ranging at 1 m
         # with a GNSS whose error is larger than the separation
         raw["sensing"] = {"mode": "ideal"}
@@ -205,10 +205,14 @@ def test_threat_avoidance_separates_siblings_that_start_too_close(tiny_raw) -> N
 
 
 def test_outside_fraction_counts_the_time_outside_r1_r2_after_warmup(make_scenario) -> None:
-    # r2 = 30 m: the formation starts with the backbone leaders and the root's followers 40 m
-    # out, so they spend a while beyond r2 before the controller pulls them in
+    # r2 = 30 m: B starts 45 m from the root (an explicit position: generated formations
+    # start inside the annulus), so it spends a while beyond r2 before the controller pulls
+    # it in
     r = simulate(
         make_scenario(
+            "swarm.shape=null",
+            "swarm.uav=[{id='A',layer=1},{id='B',layer=1,follows='A',position_m=[0,45]},"
+            "{id='C',layer=2,follows='A'},{id='D',layer=2,follows='B'}]",
             "flocking.r2_m=30",
             "metrics.record_interval_s=0.1",
             "metrics.warmup_s=2",

@@ -11,6 +11,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from simfc.errors import InputError
+from simfc.formation import Envelope
 from simfc.scenario import SwarmSection
 from simfc.swarm import build_hierarchy, initial_positions, layer_altitudes
 
@@ -130,44 +131,67 @@ def test_explicit_form_errors_name_the_field(rows, field: str) -> None:
 # ----------------------------------------------------------------- initial formation
 
 
-def place(section: SwarmSection, heading: float = 0.0, root=(0.0, 0.0), seed: int = 0):
+def place(
+    section: SwarmSection,
+    heading: float = 0.0,
+    root=(0.0, 0.0),
+    seed: int = 0,
+    scope: str = "siblings",
+):
     h = build_hierarchy(section)
-    pos = initial_positions(section, h, np.asarray(root), heading, R1, np.random.default_rng(seed))
-    return h, pos
+    threat = R1 if scope == "siblings" else R1 + 4.0
+    pos = initial_positions(
+        section,
+        h,
+        np.asarray(root),
+        heading,
+        R1,
+        np.random.default_rng(seed),
+        70.0,
+        threat,
+        scope,
+    )
+    return h, pos, threat
 
 
 @pytest.mark.parametrize(
-    "form",
+    ("form", "scope"),
     [
-        {"size": 100, "backbone": 10},
-        {"size": 100, "backbone": 1},
-        {"size": 100, "backbone": 100},
-        {"shape": [10, 9]},
-        {"shape": [3, 2, 2]},
-        {"shape": [3, 2, 2, 2]},
-        {"size": 1000, "backbone": 32},
-        {"size": 1000, "backbone": 1},
-        {"size": 1000, "backbone": 1000},
-        {"shape": [10, 9, 10]},
+        ({"size": 100, "backbone": 10}, "siblings"),
+        ({"size": 100, "backbone": 1}, "siblings"),
+        ({"size": 100, "backbone": 100}, "siblings"),
+        ({"shape": [10, 9]}, "siblings"),
+        ({"shape": [3, 2, 2]}, "siblings"),
+        ({"shape": [3, 2, 2, 2]}, "siblings"),
+        # too big to lay out with clusters apart inside r2 = 70 m: interleaved (layer scheme)
+        ({"size": 200}, "layer"),
+        ({"size": 1000}, "layer"),
+        ({"shape": [5, 6, 6]}, "layer"),
+        ({"shape": [3, 2, 2]}, "layer"),
     ],
 )
-def test_generated_formations_are_collision_free(form: dict[str, Any]) -> None:
+def test_generated_formations_are_collision_free(form: dict[str, Any], scope: str) -> None:
     section = SwarmSection(**form)
-    h, pos = place(section, heading=0.7, root=(123.0, -45.0))
+    h, pos, threat = place(section, heading=0.7, root=(123.0, -45.0), scope=scope)
+    gap = Envelope.of(R1, 70.0, threat).min_gap  # threat radius + r1
     assert pos.shape == (h.n, 3)
     d, _ = cKDTree(pos).query(pos, k=2)
-    assert float(d[:, 1].min()) >= 3.0 * R1
+    assert float(d[:, 1].min()) >= gap - 1e-9
     # same-layer UAVs are apart horizontally too (their altitudes do not separate them)
     for layer in range(1, h.depth + 1):
         xy = pos[h.layer == layer, :2]
         if len(xy) > 1:
             d, _ = cKDTree(xy).query(xy, k=2)
-            assert float(d[:, 1].min()) >= 3.0 * R1
+            assert float(d[:, 1].min()) >= gap - 1e-9
+    # every follower starts inside its leader's annulus
+    f, lead = h.pairs()
+    dl = np.linalg.norm(pos[f] - pos[lead], axis=1)
+    assert dl.min() >= R1 and dl.max() <= 70.0
 
 
 def test_every_uav_flies_at_its_layers_altitude_and_the_root_at_its_start() -> None:
     section = SwarmSection(shape=[3, 2, 2], layer_altitude_m=[120.0, 100.0])
-    h, pos = place(section, root=(5.0, 6.0))
+    h, pos, _ = place(section, root=(5.0, 6.0))
     alt = {1: 120.0, 2: 100.0, 3: 90.0}  # the third layer is layer_step_m below the last given
     for i in range(h.n):
         assert pos[i, 2] == alt[int(h.layer[i])]
@@ -176,7 +200,7 @@ def test_every_uav_flies_at_its_layers_altitude_and_the_root_at_its_start() -> N
 
 
 def test_papers_formation_is_within_r1_r2() -> None:
-    h, pos = place(SwarmSection(shape=[3, 2]))
+    h, pos, _ = place(SwarmSection(shape=[3, 2]))
     f, lead = h.pairs()
     d = np.linalg.norm(pos[f] - pos[lead], axis=1)
     assert np.all(d >= R1) and np.all(d <= 70.0)
@@ -184,8 +208,8 @@ def test_papers_formation_is_within_r1_r2() -> None:
 
 def test_formation_turns_with_the_initial_heading() -> None:
     section = SwarmSection(shape=[3, 2])
-    _, p0 = place(section, heading=0.0)
-    _, p1 = place(section, heading=math.pi / 3)
+    _, p0, _ = place(section, heading=0.0)
+    _, p1, _ = place(section, heading=math.pi / 3)
     c, s = math.cos(math.pi / 3), math.sin(math.pi / 3)
     rot = np.array([[c, -s], [s, c]])
     np.testing.assert_allclose(p1[:, :2], p0[:, :2] @ rot.T, atol=1e-9)
@@ -193,10 +217,10 @@ def test_formation_turns_with_the_initial_heading() -> None:
 
 def test_jitter_is_bounded_seeded_and_leaves_the_root() -> None:
     section = SwarmSection(shape=[3, 2], initial_jitter_m=1.5)
-    _, p0 = place(SwarmSection(shape=[3, 2]))
-    _, a = place(section, seed=1)
-    _, b = place(section, seed=1)
-    _, c = place(section, seed=2)
+    _, p0, _ = place(SwarmSection(shape=[3, 2]))
+    _, a, _ = place(section, seed=1)
+    _, b, _ = place(section, seed=1)
+    _, c, _ = place(section, seed=2)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
     shift = np.linalg.norm(a[:, :2] - p0[:, :2], axis=1)
@@ -210,5 +234,16 @@ def test_explicit_positions_are_relative_to_the_root() -> None:
             {"id": "B", "layer": 2, "follows": "A", "position_m": (10.0, -5.0)},
         ]
     )
-    _, pos = place(section, root=(100.0, 200.0))
+    _, pos, _ = place(section, root=(100.0, 200.0))
     np.testing.assert_array_equal(pos[1, :2], [110.0, 195.0])
+
+
+@pytest.mark.parametrize("scope", ["siblings", "layer"])
+def test_a_cluster_too_big_for_its_annulus_is_refused_in_one_line(scope: str) -> None:
+    """999 followers under one leader cannot all be inside 70 m of it, 4-8 m apart; nor can
+    999 backbone leaders round the root."""
+    for form in ({"size": 1000, "backbone": 1}, {"size": 1000, "backbone": 1000}):
+        with pytest.raises(InputError) as err:
+            place(SwarmSection(**form), scope=scope)
+        assert err.value.field == "swarm" and "flocking.r2_m" in str(err.value)
+        assert "\n" not in str(err.value)

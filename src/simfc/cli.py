@@ -76,10 +76,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+PROGRESS_LINE_S = 10.0  # wall seconds between progress lines when stderr is not a terminal
+
+
+def _progress_lines() -> Callable[[float, float], None]:
+    """Plain progress lines on stderr (a pipe, a log file): one every ``PROGRESS_LINE_S`` of
+    wall time, after the first ``PROGRESS_LINE_S``, with the simulated time and the rate."""
+    start = time.perf_counter()
+    state = {"next": start + PROGRESS_LINE_S}
+
+    def update(done: float, total: float) -> None:
+        now = time.perf_counter()
+        if now < state["next"]:
+            return
+        state["next"] = now + PROGRESS_LINE_S
+        rate = done / max(now - start, 1e-9)
+        left = (total - done) / rate if rate > 0 else float("inf")
+        print(
+            f"simulating: {done:.0f}/{total:.0f} s simulated, {now - start:.0f} s wall, "
+            f"about {left:.0f} s left",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    return update
+
+
 def _progress_runner(quiet: bool) -> tuple[Callable[[float, float], None] | None, Any]:
-    """A rich progress bar that appears only for runs longer than about a second."""
+    """A rich progress bar that appears only for runs longer than about a second; plain
+    lines on stderr when stderr is not a terminal."""
     if quiet:
         return None, None
+    if not sys.stderr.isatty():
+        return _progress_lines(), None
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     bar = Progress(

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from simfc import messages, network, protocol, sensing
+from simfc import messages, network, protocol, sensing, separation
 from simfc.controllers import ControllerSpec
 from simfc.controllers.base import FlockingParams, Observation
 from simfc.messages import MessageStore
@@ -169,10 +169,18 @@ class Comms:
         )
         self.jitter_s = sc.network.send_jitter_s
         self._host = [stream(s.scenario.seed, "host") for s in scenarios]
+        self.tick_phase = np.concatenate(
+            [
+                stream(s.scenario.seed, "clock").random(h.n) * s.network.tick_spread_s
+                for s, h in zip(scenarios, hierarchies, strict=True)
+            ]
+        )
         self.pending = Deliveries()
-        self.radius = spec.neighbor_radius(FlockingParams.from_section(sc.flocking))
+        self.params = FlockingParams.from_section(sc.flocking)
+        self.radius = spec.neighbor_radius(self.params)
         self.threat_i = np.zeros(0, dtype=np.int64)
         self.threat_j = np.zeros(0, dtype=np.int64)
+        self.manoeuvring: BoolArray | None = None
         self.nb_timeout = 3.0 * np.maximum(self.periods.T1_s, sc.protocol.beacon_s)
         R = self.R
         self.age_sum = np.zeros(R)
@@ -191,12 +199,10 @@ class Comms:
     # ------------------------------------------------------------------ sensing
 
     def _neighbor_ok(self, i: IntArray, j: IntArray) -> BoolArray:
-        """Pairs the controller may treat as neighbours (siblings or all, per controller)."""
-        if self.spec.neighbors == "all":
-            return i != j
-        if self.sc.flocking.threat_scope == "layer":
-            return (self.h.layer[i] == self.h.layer[j]) & (i != j)
-        return (self.h.parent[i] == self.h.parent[j]) & self.has_leader[i] & (i != j)
+        """Pairs the controller may treat as neighbours (:func:`separation.neighbor_ok`)."""
+        return separation.neighbor_ok(
+            self.h, self.spec.neighbors, self.sc.flocking.threat_scope, i, j
+        )
 
     def _tally(self) -> tuple[Deliveries, IntArray, FloatArray] | None:
         """Take the previous period's deliveries and count them: (deliveries, kinds, stamps)."""
@@ -212,10 +218,12 @@ class Comms:
             )
         kind = self.store.lookup(dl.msg_id, "kind").astype(np.int64)
         sent_t = self.store.lookup(dl.msg_id, "stamp").astype(np.float64)
+        # delays run from the sender's own control tick (the grid plus its clock phase)
+        tick = sent_t + self.tick_phase[self.store.lookup(dl.msg_id, "src").astype(np.int64)]
         for k in np.unique(kind).tolist():
             sel = kind == k
             self._count(self.delivered, k, dl.dst[sel])
-            self.delays[k].append((self.rep[dl.dst[sel]], dl.t_arrive[sel] - sent_t[sel]))
+            self.delays[k].append((self.rep[dl.dst[sel]], dl.t_arrive[sel] - tick[sel]))
         return dl, kind, sent_t
 
     def settle(self) -> None:
@@ -313,11 +321,20 @@ class Comms:
         """
         own_est = self._own_estimate(t, state)
         self._absorb(t, own_est)
-        r1, r2 = self.sc.flocking.r1_m, self.sc.flocking.r2_m
+        r2 = self.sc.flocking.r2_m
         if self.ideal:
             keep = self._neighbor_ok(pi, pj) & (d < self.radius)
             i, j, poff = directed(pi, pj, off, keep)
-            obs = sensing.ideal_observation(state, self.leader, self.has_leader, i, j, poff, r1)
+            obs = sensing.ideal_observation(
+                state,
+                self.leader,
+                self.has_leader,
+                i,
+                j,
+                poff,
+                self.params.threat,
+                self.params.horizon_s,
+            )
         else:
             if len(self.kn.key) and t % 1.0 < self.sc.timing.T0_s:
                 self.kn = self.kn.forget(t, 2.0 * self.nb_timeout[self.kn.key // self.n])
@@ -325,7 +342,7 @@ class Comms:
             obs, j = sensing.realistic_observation(
                 self.kn,
                 self.sc.sensing,
-                r1,
+                self.params.threat,
                 r2,
                 t,
                 own_est,
@@ -334,6 +351,8 @@ class Comms:
                 self._neighbor_ok(ki, kj),
                 self.nb_timeout[ki],
                 self.radius,
+                range_threat=self.sc.flocking.threat_scope == "layer",
+                horizon_s=self.params.horizon_s,
             )
             f = self.has_leader
             self.age_sum += np.bincount(
@@ -343,6 +362,8 @@ class Comms:
             self.age_samples += 1
             lost = f & ~obs.has_leader
             self.holding += np.bincount(self.rep[lost], minlength=self.R)
+        if self.sc.flocking.threat_scope == "layer":
+            self.manoeuvring = separation.manoeuvring(obs, self.sc.protocol.speed_threshold_mps)
         # the threat set of each UAV, for its location messages
         self.threat_i = obs.pair_i[obs.pair_threat]
         self.threat_j = j[obs.pair_threat]
@@ -373,9 +394,9 @@ class Comms:
         pay = self._payload(t, state, own_est)
         parts: list[Transmissions] = []
         speed = np.hypot(state.vel[:, 0], state.vel[:, 1])
-        same = topo.uplink_channel[pi] == topo.uplink_channel[pj]
-        if self.spec.neighbors == "siblings":
-            same &= self.h.parent[pi] == self.h.parent[pj]
+        same = separation.hears_beacon(
+            self.h, topo.uplink_channel, self.spec.neighbors, sc.flocking.threat_scope, pi, pj
+        )
         ci = np.concatenate([pi[same], pj[same]])
         cj = np.concatenate([pj[same], pi[same]])
         bytes_ = sc.protocol
@@ -383,7 +404,9 @@ class Comms:
             self.proto, status = protocol.leader_step(
                 self.periods, sc.protocol, self.proto, t, speed, state.omega
             )
-            self.proto, loc, bea = protocol.follower_step(self.periods, sc.protocol, self.proto, t)
+            self.proto, loc, bea = protocol.follower_step(
+                self.periods, sc.protocol, self.proto, t, self.manoeuvring
+            )
             loc &= self.has_leader
             bea &= self.has_leader
             c = np.flatnonzero(self.has_leader & status[self.leader])
@@ -463,8 +486,11 @@ class Comms:
         if self.ping is not None:
             parts.extend(self._pings(t, pay))
         tx = Transmissions.concat(parts)
-        if self.jitter_s > 0 and tx.m:
-            tx = replace(tx, t_sent=tx.t_sent + self._departure_jitter(tx.src))
+        if tx.m and (self.jitter_s > 0 or np.any(self.tick_phase)):
+            wait = self.tick_phase[tx.src]
+            if self.jitter_s > 0:
+                wait = wait + self._departure_jitter(tx.src)
+            tx = replace(tx, t_sent=tx.t_sent + wait)
         for k in np.unique(tx.kind).tolist():
             rows = tx.kind[tx.rx_msg] == k
             self._count(self.offered, k, tx.rx_dst[rows])

@@ -53,14 +53,15 @@ def step(
     Args:
         vehicle: the vehicle parameters. v_max: speed limit (m/s).
         pos, vel: current state ``(n, 3)``. v_cmd: commanded velocity ``(n, 3)``; its vertical
-            part is replaced by the altitude hold toward ``z_ref`` ``(n,)``.
+            part is added to the altitude hold toward ``z_ref`` ``(n,)`` (a vertical
+            command of v m/s holds the UAV ``v / altitude_gain_per_s`` m off its layer).
         gust_change: change of the horizontal gust over the step ``(n, 2)`` (m/s).
         dt: step (s).
     """
     target = np.empty_like(v_cmd)
     target[:, :2] = v_cmd[:, :2]
     target[:, 2] = np.clip(
-        vehicle.altitude_gain_per_s * (z_ref - pos[:, 2]), -0.5 * v_max, 0.5 * v_max
+        vehicle.altitude_gain_per_s * (z_ref - pos[:, 2]) + v_cmd[:, 2], -0.5 * v_max, 0.5 * v_max
     )
     target = clip_norm(target, v_max)
     k = min(1.0, dt / vehicle.tau_s)

@@ -30,6 +30,16 @@ BoolArray = NDArray[np.bool_]
 _EMPTY = np.zeros(0, dtype=np.int64)
 
 
+def interval_of(section: PingAllSection, n: int) -> float:
+    """Each UAV's ping period in a swarm of ``n`` (s): ``interval_s``, stretched so that the
+    swarm sends at most ``max_pings_per_s`` requests a second (round-robin; all-pairs and
+    ``max_pings_per_s = None`` are unbounded)."""
+    cap = section.max_pings_per_s
+    if cap is None or section.pattern != "round-robin":
+        return section.interval_s
+    return max(section.interval_s, n / cap)
+
+
 @dataclass
 class PingAll:
     """The application's state over a run, or a batch of runs (global UAV indices).
@@ -44,6 +54,7 @@ class PingAll:
     base: IntArray
     size: IntArray
     due: FloatArray  # (n,) next round of each UAV
+    interval: FloatArray = field(default_factory=lambda: np.zeros(0))  # (n,) its period (s)
     src: IntArray = field(default_factory=lambda: _EMPTY)
     dst: IntArray = field(default_factory=lambda: _EMPTY)
     cursor: IntArray = field(default_factory=lambda: _EMPTY)
@@ -82,7 +93,7 @@ class PingAll:
                 for i in range(n):  # set-up only
                     others = np.delete(np.arange(n), i)
                     dst[i * k : (i + 1) * k] = rng.choice(others, size=k, replace=False)
-        due = section.start_s + rng.random(n) * section.interval_s
+        due = section.start_s + rng.random(n) * interval_of(section, n)
         return src, dst, due
 
     @classmethod
@@ -105,6 +116,7 @@ class PingAll:
             src=np.concatenate([p[0] + o for p, o in zip(parts, off, strict=False)]),
             dst=np.concatenate([p[1] + o for p, o in zip(parts, off, strict=False)]),
             due=np.concatenate([p[2] for p in parts]),
+            interval=np.repeat([interval_of(section, n) for n in sizes], counts),
         )
 
     def requests(self, t: float) -> tuple[IntArray, IntArray]:
@@ -112,7 +124,7 @@ class PingAll:
         fire = t + 1e-9 >= self.due
         if not np.any(fire):
             return _EMPTY, _EMPTY
-        self.due = np.where(fire, self.due + self.section.interval_s, self.due)
+        self.due = np.where(fire, self.due + self.interval, self.due)
         if self.section.pattern == "all-pairs":
             sel = fire[self.src]
             return self.src[sel], self.dst[sel]

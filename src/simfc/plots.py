@@ -100,7 +100,7 @@ def load_run(run_dir: str | Path) -> RunData:
     if missing:
         raise InputError(str(d), f"not a run folder (no {', '.join(missing)})")
     sc = scn.load(str(d / "scenario.toml"))
-    h = build_hierarchy(sc.swarm)
+    h = build_hierarchy(sc.swarm, sc.flocking)
     try:
         table = pq.read_table(d / "trajectory.parquet")
         metrics = json.loads((d / "metrics.json").read_text())

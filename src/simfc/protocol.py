@@ -168,13 +168,27 @@ def periodic_step(
 
 
 def follower_step(
-    timing: Periods, protocol: ProtocolSection, st: ProtocolState, t: float
+    timing: Periods,
+    protocol: ProtocolSection,
+    st: ProtocolState,
+    t: float,
+    manoeuvring: BoolArray | None = None,
 ) -> tuple[ProtocolState, BoolArray, BoolArray]:
     """Location (every T1) and beacon (every ``beacon_s``) timers at ``t``.
+
+    ``manoeuvring`` (the layer separation scheme): rows that fly off their leader's velocity
+    beacon every ``beacon_fast_s`` instead, so that the UAVs they pass hear them in time; a
+    beacon further off than that is brought forward to now.
 
     Returns:
         New timers, ``(n,)`` mask of location senders, ``(n,)`` mask of beacon senders.
     """
     loc_due, loc = periodic_step(st.location_due, timing.T1_s, t)
-    bea_due, bea = periodic_step(st.beacon_due, protocol.beacon_s, t)
+    period: float | FloatArray = protocol.beacon_s
+    due = st.beacon_due
+    fast = protocol.beacon_fast_s
+    if manoeuvring is not None and fast > 0 and protocol.beacon_s > 0 and np.any(manoeuvring):
+        due = np.where(manoeuvring & (due - t > fast + EPS), t, due)
+        period = np.where(manoeuvring, fast, protocol.beacon_s)
+    bea_due, bea = periodic_step(due, period, t)
     return replace(st, location_due=loc_due, beacon_due=bea_due), loc, bea

@@ -19,6 +19,7 @@ STREAMS = {
     "protocol": 6,
     "ping": 7,
     "host": 8,  # departure jitter of messages (network.send_jitter_s)
+    "clock": 9,  # each UAV's control-tick phase (network.tick_spread_s)
 }
 
 

@@ -102,8 +102,13 @@ class SwarmSection(_Model):
 class FlockingSection(_Model):
     """``[flocking]``: the controller and its parameters (eqs (1)-(8), Table 1).
 
-    ``threat_scope``: the paper's threat set (3) is among siblings under the same leader;
-    ``"layer"`` widens it to every UAV of the same layer (cross-cluster collision avoidance).
+    ``threat_scope``: ``"layer"`` (default): every UAV of one's layer, heard on the layer's
+    channel, is a neighbour, and the threat set is those within ``threat_radius_m`` (default
+    ``r1 + max(r1, 4 m)``); ``"siblings"``: the paper's N_i and threat set (3)/(12), siblings
+    under the same leader closer than r1 (``threat_radius_m`` default r1).
+    ``threat_horizon_s`` (layer scheme): a pair is also a threat when its closest approach
+    within this time, at the known velocities, is within the threat radius. See
+    :mod:`simfc.separation`.
     ``root_gain_per_s`` is the root's path-tracking gain (the root flies its trajectory).
     """
 
@@ -113,13 +118,21 @@ class FlockingSection(_Model):
     k1: PositiveFloat = 0.5
     k2: PositiveFloat = 0.5
     v_max_mps: PositiveFloat = DEFAULT_V_MAX_MPS
-    threat_scope: Literal["siblings", "layer"] = "siblings"
+    threat_scope: Literal["siblings", "layer"] = "layer"
+    threat_radius_m: PositiveFloat | None = None
+    threat_horizon_s: NonNegFloat = 3.0
     root_gain_per_s: NonNegFloat = 0.5
 
     @model_validator(mode="after")
     def _r1_below_r2(self) -> FlockingSection:
         if self.r1_m >= self.r2_m:
             raise ValueError(f"r1_m ({self.r1_m}) must be less than r2_m ({self.r2_m})")
+        t = self.threat_radius_m
+        if t is not None and not self.r1_m <= t < self.r2_m:
+            raise ValueError(
+                f"threat_radius_m ({t}) must be at least r1_m ({self.r1_m}) and below "
+                f"r2_m ({self.r2_m})"
+            )
         return self
 
 
@@ -251,13 +264,16 @@ class ProtocolSection(_Model):
     aviation names) or its speed by more than ``speed_threshold_mps`` (10 % of the paper's
     cruise speed) since its last broadcast; gust noise stays below both. Followers also send a
     presence beacon on their cluster channel every ``beacon_s`` (0: never), so that siblings
-    can range them by RSS before they are threats.
+    can range them by RSS before they are threats; with the layer separation scheme a follower
+    that flies more than ``speed_threshold_mps`` off its leader's velocity beacons every
+    ``beacon_fast_s`` (0: never faster).
     Sizes are the UDP payloads of the wire format (``docs/wire-format.md``).
     """
 
     omega_threshold_radps: PositiveFloat = 0.0524  # a standard-rate turn, 3 deg/s
     speed_threshold_mps: PositiveFloat = 1.0
     beacon_s: NonNegFloat = 1.0
+    beacon_fast_s: NonNegFloat = 0.2
     status_bytes: Annotated[int, Field(ge=1)] = 57
     location_bytes: Annotated[int, Field(ge=1)] = 55
     ping_bytes: Annotated[int, Field(ge=1)] = 64
@@ -281,6 +297,8 @@ class ChannelSection(_Model):
     retry_limit: Annotated[int, Field(ge=0)] = 7
     queue_packets: Annotated[int, Field(ge=1)] = 50
     cluster_channels: list[int] | None = None
+    channel_plan: Literal["auto", "per-layer", "per-cluster"] = "auto"
+    per_layer_max_uavs: Annotated[int, Field(ge=1)] = 500
     backbone_channel: int = 1
     hello_s: PositiveFloat = 2.0
     tc_s: PositiveFloat = 5.0
@@ -311,10 +329,15 @@ class NetworkSection(_Model):
     ``send_jitter_s``: a message leaves its UAV ``U[0, send_jitter_s)`` after the control tick
     that made it (the UAVs' flight computers are not in lock-step; 0: every message of a period
     leaves at its start). Every backend gets the same departure times.
+    ``tick_spread_s``: the UAVs' flight computers are not phase-locked either: each UAV's
+    control tick sits a fixed ``U[0, tick_spread_s)`` after the common grid (drawn once per
+    run), and its messages leave that much later (0: every UAV ticks at once, so a layer's
+    periodic frames all contend in the same few milliseconds).
     """
 
     backend: str = "channel"
     send_jitter_s: NonNegFloat = 0.002
+    tick_spread_s: NonNegFloat = 0.05
     channel: ChannelSection = ChannelSection()
 
 
@@ -328,13 +351,17 @@ class PingAllSection(_Model):
     random peers per UAV instead of all, for big swarms. A ping is lost when the request or the
     reply is lost, or the reply is not back within ``timeout_s``. ``enabled = false`` turns the
     application off. Pings start after ``start_s`` (10 s: routing has converged, as in any
-    measurement after a warm-up).
+    measurement after a warm-up). ``max_pings_per_s`` bounds the whole swarm's round-robin
+    load (default 100 requests/s: a swarm of over 100 UAVs pings each peer less often than
+    every ``interval_s``, so a big swarm's backbone is not flooded by the application; None:
+    unbounded, the paper's rate at any size).
     """
 
     enabled: bool = True
     pattern: Literal["round-robin", "all-pairs"] = "round-robin"
     peers: Annotated[int, Field(ge=1)] | None = None
     interval_s: PositiveFloat = 1.0
+    max_pings_per_s: PositiveFloat | None = 100.0
     timeout_s: PositiveFloat = 1.0
     start_s: NonNegFloat = 10.0
 
@@ -384,6 +411,12 @@ class Scenario(_Model):
         for key in ("T1_s", "T21_s", "T22_s"):
             if getattr(self.timing, key) < T0 - 1e-12:
                 raise ValueError(f"timing.{key} must be at least T0_s ({T0})")
+        spread = self.network.tick_spread_s + self.network.send_jitter_s
+        if spread > T0 + 1e-12:
+            raise ValueError(
+                f"network.tick_spread_s + network.send_jitter_s ({spread:g}) must not exceed "
+                f"timing.T0_s ({T0}): a message must leave within its control period"
+            )
         if self.metrics.interval_s < T0 - 1e-12:
             raise ValueError(f"metrics.interval_s must be at least timing.T0_s ({T0})")
         return self

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from simfc.controllers.base import Observation
 from simfc.network.propagation import BAND_2G4, BAND_5G, distance_m, rss_dbm
 from simfc.scenario import GnssSection, RssSection, SensingSection
+from simfc.separation import closest_approach
 from simfc.swarm import SwarmState
 from simfc.vec import dot_rows, norm_rows
 
@@ -52,6 +53,7 @@ def ideal_observation(
     pair_j: IntArray,
     pair_offset: FloatArray,
     r1: float,
+    horizon_s: float = 0.0,
 ) -> Observation:
     """Perfect knowledge of the leader (``leader[i]``) and of the neighbour pairs ``(i, j)``.
 
@@ -59,9 +61,11 @@ def ideal_observation(
         state: the true state. leader: ``(n,)`` leader of each UAV (the root: itself).
         has_leader: ``(n,)`` False for the root. pair_i, pair_j: directed neighbour pairs;
             pair_offset: their true offsets ``q_i - q_j``.
-        r1: the safe distance of eq. (3) (m).
+        r1: the threat radius of eq. (3) (m). horizon_s: a pair is also a threat when its
+            closest approach within this time is inside r1.
     """
-    d2 = dot_rows(pair_offset, pair_offset)
+    ahead = closest_approach(pair_offset, state.vel[pair_i] - state.vel[pair_j], horizon_s)
+    d2 = np.minimum(dot_rows(pair_offset, pair_offset), dot_rows(ahead, ahead))
     return Observation(
         pos=state.pos,
         vel=state.vel,
@@ -74,6 +78,7 @@ def ideal_observation(
         pair_offset=pair_offset,
         pair_vel=state.vel[pair_j],
         pair_threat=d2 < r1 * r1,
+        pair_rank=np.sign(pair_i - pair_j),
     )
 
 
@@ -453,6 +458,8 @@ def realistic_observation(
     neighbor_mask: BoolArray,
     neighbor_timeout_s: float | FloatArray,
     radius: float = np.inf,
+    range_threat: bool = False,
+    horizon_s: float = 0.0,
 ) -> tuple[Observation, IntArray]:
     """The controller's input from knowledge alone, and the neighbour j of each of its pairs.
 
@@ -466,6 +473,10 @@ def realistic_observation(
         radius: only neighbours estimated within this distance are passed on (the controller's
             neighbour radius); a fresh RSS estimate weaker than the mean RSS at twice the
             radius rules a row out before any geometry is computed.
+        range_threat: a neighbour is also a threat when its fused distance estimate is
+            within ``r1`` (the threat radius), not only by RSS (eq. (12)): the layer scheme of
+            :mod:`simfc.separation`. horizon_s: ... also at the pair's closest approach within
+            this time (:func:`simfc.separation.closest_approach`).
     """
     age = t - kn.leader_stamp
     known = has_leader & (age <= section.leader_timeout_s)
@@ -490,6 +501,9 @@ def realistic_observation(
         erss, rss_t, band = erss[near], rss_t[near], band[near]
     rss_ok = ~np.isnan(erss) & (t - np.nan_to_num(rss_t, nan=-np.inf) <= RSS_FRESH_S)
     threat = rss_ok & (np.nan_to_num(erss, nan=-np.inf) >= rss_max_dbm(section.rss, band, r1))
+    if range_threat:
+        ahead = closest_approach(off, own_vel[i] - kn.nb_vel[rows], horizon_s)
+        threat |= (d < r1) | (norm_rows(ahead) < r1)
     obs = Observation(
         pos=own_est,
         vel=own_vel,
@@ -502,5 +516,6 @@ def realistic_observation(
         pair_offset=off,
         pair_vel=kn.nb_vel[rows],
         pair_threat=threat,
+        pair_rank=np.sign(i - j),
     )
     return obs, j

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -33,6 +33,7 @@ from simfc.neighbors import NeighborList, pair_offsets
 from simfc.recorder import Recorder, RecorderView
 from simfc.rng import stream
 from simfc.scenario import Scenario, root_duration_s
+from simfc.separation import vertical_room
 from simfc.swarm import Hierarchy, SwarmState, build_hierarchy, initial_positions, layer_altitudes
 from simfc.vec import norm_rows
 
@@ -66,7 +67,7 @@ def build_world(scenario: Scenario) -> World:
     """Check and assemble everything a run needs (raises :class:`InputError` on bad input)."""
     controllers.spec(scenario.flocking.controller)  # unknown names fail here, early
     network.check(scenario.network.backend)
-    h = build_hierarchy(scenario.swarm)
+    h = build_hierarchy(scenario.swarm, scenario.flocking)
     tr = traj.build(scenario.trajectory)
     duration = root_duration_s(scenario)
     alt = layer_altitudes(scenario.swarm, h.depth)
@@ -74,7 +75,10 @@ def build_world(scenario: Scenario) -> World:
         scenario=scenario,
         hierarchy=h,
         trajectory=tr,
-        params=FlockingParams.from_section(scenario.flocking),
+        params=replace(
+            FlockingParams.from_section(scenario.flocking),
+            dz_max=vertical_room(scenario.flocking, alt),
+        ),
         leader=h.leader_of(),
         has_leader=h.parent >= 0,
         z_ref=alt[h.layer - 1],
@@ -94,6 +98,9 @@ def initial_state(world: World) -> SwarmState:
         heading,
         world.params.r1,
         stream(world.scenario.scenario.seed, "init"),
+        world.params.r2,
+        world.params.threat,
+        world.scenario.flocking.threat_scope,
     )
     n = world.hierarchy.n
     vel = np.zeros((n, 3))

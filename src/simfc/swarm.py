@@ -20,12 +20,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simfc.errors import InputError
-from simfc.scenario import SwarmSection
+from simfc.formation import (
+    DoesNotFitError,
+    Envelope,
+    interleaved_positions,
+    layout,
+    min_layer_gap,
+    tree_offsets,
+)
+from simfc.scenario import FlockingSection, SwarmSection
+from simfc.separation import threat_radius
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
 
 
 @dataclass(frozen=True)
@@ -190,14 +197,79 @@ def _check_explicit(section: SwarmSection) -> tuple[list[str], list[int], list[i
     return ids, parent, [u.layer for u in section.uav]
 
 
-def build_hierarchy(section: SwarmSection) -> Hierarchy:
+MAX_BRANCHING = 8  # followers per leader in a hierarchy chosen from swarm.size alone
+MAX_DEPTH = 8
+
+
+def auto_shape(size: int, env: Envelope, layer_step_m: float, interleave: bool) -> list[int]:
+    """A hierarchy for ``size`` UAVs, as a shape whose tree is cut to ``size``.
+
+    For each depth from 2 up, the most even shape (backbone and followers per leader, at most
+    ``MAX_BRANCHING + 1`` and ``MAX_BRANCHING``); the first such
+    shape whose start formation fits with clusters apart wins, else (``interleave``, the layer
+    separation scheme) the first that fits with clusters interleaved (:mod:`simfc.formation`).
+
+    Raises:
+        InputError: when no such shape of at most ``MAX_DEPTH`` layers fits.
+    """
+    shapes = []
+    for depth in range(2, MAX_DEPTH + 1):
+        best: tuple[int, int, list[int]] | None = None
+        for b in range(1, MAX_BRANCHING + 1):
+            backbone = max(1, math.ceil(size / sum(b**k for k in range(depth))))
+            if backbone <= MAX_BRANCHING + 1 and (best is None or max(backbone, b) < best[0]):
+                best = (max(backbone, b), b, [backbone] + [b] * (depth - 1))
+        if best is not None:
+            shapes.append(best[2])
+    trees = []
+    for shape in shapes:
+        ids, parent, layer = _cut(*_from_shape(shape), size)
+        par, lay = np.asarray(parent, dtype=np.int64), np.asarray(layer, dtype=np.int64)
+        z = (-layer_step_m * (lay - 1.0)).astype(np.float64)
+        trees.append((shape, par, lay, z, tuple(ids)))
+        try:
+            tree_offsets(par, z, 0, np.zeros(len(par)), env)
+        except DoesNotFitError:
+            continue
+        return shape
+    if interleave:
+        for shape, par, lay, z, ids_ in trees:
+            try:
+                interleaved_positions(par, lay, z, 0, env, ids_)
+            except InputError:
+                continue
+            return shape
+    raise InputError(
+        "swarm.size",
+        f"no hierarchy of up to {MAX_DEPTH} layers with up to {MAX_BRANCHING} followers per "
+        f"leader fits {size} UAVs inside [r1, r2] (raise flocking.r2_m or lower flocking.r1_m)",
+    )
+
+
+def _cut(
+    ids: list[str], parent: list[int], layer: list[int], size: int
+) -> tuple[list[str], list[int], list[int]]:
+    """The first ``size`` UAVs of a shape's tree (its ids are in layer order, so every kept
+    UAV's leader is kept)."""
+    return ids[:size], parent[:size], layer[:size]
+
+
+def build_hierarchy(section: SwarmSection, flocking: FlockingSection | None = None) -> Hierarchy:
     """The hierarchy a ``[swarm]`` section describes (checked).
+
+    ``size`` alone (no ``backbone``) chooses the hierarchy (:func:`auto_shape`) for the radii
+    of ``flocking`` (the defaults when None).
 
     Raises:
         InputError: unknown leader, a cycle, no root or two roots, a follower above its leader.
     """
     if section.shape is not None:
         ids, parent, layer = _from_shape(section.shape)
+    elif section.size is not None and section.backbone is None:
+        f = flocking if flocking is not None else FlockingSection()
+        env = Envelope.of(f.r1_m, f.r2_m, threat_radius(f))
+        shape = auto_shape(section.size, env, section.layer_step_m, f.threat_scope == "layer")
+        ids, parent, layer = _cut(*_from_shape(shape), section.size)
     elif section.size is not None:
         ids, parent, layer = _from_size(section.size, section.backbone or 1)
     else:
@@ -219,34 +291,6 @@ def layer_altitudes(section: SwarmSection, depth: int) -> FloatArray:
     return np.asarray(given[:depth], dtype=np.float64)
 
 
-def _depth(parent: IntArray, i: int) -> int:
-    d = 0
-    while parent[i] >= 0:
-        i = int(parent[i])
-        d += 1
-    return d
-
-
-def _offsets(k: int, radius: float, min_gap: float) -> FloatArray:
-    """``k`` horizontal offsets round a leader: a ring when it fits, else a sunflower disc.
-
-    Neighbours on the ring are a chord ``2 R sin(pi / k)`` apart (not the arc), and the disc
-    starts ``min_gap`` out, so no two offsets, and no offset and the leader at the centre, are
-    closer than ``min_gap``.
-    """
-    if k == 0:
-        return np.zeros((0, 2))
-    if k == 1 or 2.0 * radius * math.sin(math.pi / k) >= min_gap:
-        ang = 2.0 * math.pi * np.arange(k) / k + math.pi / 2.0
-        return radius * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
-    inner = min_gap
-    outer = math.sqrt(inner**2 + k * min_gap**2 / math.pi * 1.2)
-    i = np.arange(k)
-    r = np.sqrt(inner**2 + (outer**2 - inner**2) * (i + 0.5) / k)
-    theta = i * GOLDEN_ANGLE
-    return np.stack([r * np.cos(theta), r * np.sin(theta)], axis=-1)
-
-
 def initial_positions(
     section: SwarmSection,
     hierarchy: Hierarchy,
@@ -254,57 +298,67 @@ def initial_positions(
     heading_rad: float,
     r1_m: float,
     rng: np.random.Generator,
+    r2_m: float = 70.0,
+    threat_m: float | None = None,
+    threat_scope: str = "siblings",
 ) -> FloatArray:
     """Initial positions ``(n, 3)``: the root at ``root_xy``, the formation round it.
 
-    Backbone leaders sit on a ring of ``leader_spacing_m`` round the root, followers on a ring
-    of ``follower_radius_m`` round their leader (sunflower discs for big clusters), turned to
-    the root's initial heading, and spaced so that no two clusters overlap; the explicit form
-    may place UAVs itself (``position_m``, relative to the root's start).
+    The layout is :mod:`simfc.formation`'s: every follower inside ``[r1, r2]`` of its leader
+    with room to spare, no two UAVs of one layer closer than ``threat_m + r1``, clusters
+    apart (or interleaved on a lattice, for the layer scheme, where apart does not fit);
+    backbone leaders on a ring of ``leader_spacing_m`` round the root and followers on a ring
+    of ``follower_radius_m`` round their leader where that fits, tighter or on more rings
+    where not. The whole formation is turned to the root's initial heading. The explicit form may
+    place UAVs itself (``position_m``, relative to the root's start; not checked).
+
+    Raises:
+        InputError: when the tree cannot be laid out inside ``[r1, r2]``, or
+            ``initial_jitter_m`` would bring two UAVs closer than r1.
     """
     n = hierarchy.n
     alt = layer_altitudes(section, hierarchy.depth)
+    z = alt[hierarchy.layer - 1]
+    env = Envelope.of(r1_m, r2_m, threat_m)
+    preferred = np.full(n, section.follower_radius_m)
+    preferred[hierarchy.root] = section.leader_spacing_m
+    interleave = threat_scope == "layer"
+    planned = layout(
+        hierarchy.parent, z, hierarchy.root, preferred, env, hierarchy.ids, r2_m, interleave
+    )
     xy = np.zeros((n, 2))
-    placed = np.zeros(n, dtype=bool)
     xy[hierarchy.root] = root_xy
-    placed[hierarchy.root] = True
     c, s = math.cos(heading_rad), math.sin(heading_rad)
     rot = np.array([[c, -s], [s, c]])
     explicit = {u.id: u.position_m for u in (section.uav or []) if u.position_m is not None}
-    min_gap = 3.0 * r1_m
-    children: dict[int, list[int]] = {}
-    for i, p in enumerate(hierarchy.parent.tolist()):
-        if p >= 0:
-            children.setdefault(p, []).append(i)
-    # offsets bottom-up: a leader's children are spaced so that their own clusters (of
-    # horizontal extent ``extent``) do not overlap, so the start is free of collisions
-    extent = np.zeros(n)
-    offsets: dict[int, FloatArray] = {}
-    by_depth = sorted(children, key=lambda i: -_depth(hierarchy.parent, i))
-    for lead in by_depth:
-        kids = children[lead]
-        radius = section.leader_spacing_m if lead == hierarchy.root else section.follower_radius_m
-        gap = min_gap + 2.0 * float(max(extent[k] for k in kids))
-        offs = _offsets(len(kids), radius, gap) @ rot.T
-        offsets[lead] = offs
-        reach = np.hypot(offs[:, 0], offs[:, 1]) + np.array([extent[k] for k in kids])
-        extent[lead] = float(reach.max())
-    # place leaders before their followers: breadth-first from the root
-    order = [hierarchy.root]
+    if planned is None:  # clusters must share ground: they interleave on a lattice
+        rel = interleaved_positions(
+            hierarchy.parent, hierarchy.layer, z, hierarchy.root, env, hierarchy.ids
+        )
+        xy = root_xy + rel @ rot.T
+        order: list[int] = []
+        children: dict[int, list[int]] = {}
+    else:
+        offsets, order, children = planned
+    # leaders before their followers: breadth-first from the root
     for lead in order:
         kids = children.get(lead, [])
-        for kid, off in zip(kids, offsets.get(lead, np.zeros((0, 2))), strict=True):
-            if hierarchy.ids[kid] in explicit:
-                xy[kid] = root_xy + np.asarray(explicit[hierarchy.ids[kid]], dtype=np.float64)
-            else:
-                xy[kid] = xy[lead] + off
-            placed[kid] = True
-        order.extend(kids)
+        if kids:
+            xy[kids] = xy[lead] + offsets[lead] @ rot.T
+    for kid in range(n):
+        if hierarchy.ids[kid] in explicit:
+            xy[kid] = root_xy + np.asarray(explicit[hierarchy.ids[kid]], dtype=np.float64)
     if section.initial_jitter_m > 0:
         r = section.initial_jitter_m * np.sqrt(rng.random(n))
         a = 2.0 * math.pi * rng.random(n)
         jitter: FloatArray = np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
         jitter[hierarchy.root] = 0.0
         xy += jitter
-    z = alt[hierarchy.layer - 1]
-    return np.column_stack([xy, z])
+    pos = np.column_stack([xy, z])
+    if section.initial_jitter_m > 0 and min_layer_gap(pos, hierarchy.layer, r1_m) < r1_m:
+        raise InputError(
+            "swarm.initial_jitter_m",
+            f"{section.initial_jitter_m:g} m of jitter brings two UAVs closer than "
+            f"r1 ({r1_m:g} m) at the start; use at most {env.min_gap / 4:g} m",
+        )
+    return pos

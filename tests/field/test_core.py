@@ -148,5 +148,15 @@ def test_intended_receivers_follow_the_simulator() -> None:
     assert not f11.intended(MsgKind.STATUS, 1, 65535)
     assert f11.intended(MsgKind.BEACON, 3, 65535) and not f11.intended(MsgKind.BEACON, 1, 65535)
     assert f11.intended(MsgKind.LOCATION, 3, 2) and not f11.intended(MsgKind.LOCATION, 3, 4)
-    assert f11.recipients(Outgoing(MsgKind.BEACON)) == [3]
+    # the layer scheme: the beacon is heard on the layer's channel, by F12 and by F21 of
+    # L12's cluster; the paper's scheme (one channel per cluster, siblings): F12 alone
+    assert f11.recipients(Outgoing(MsgKind.BEACON)) == [3, 4]
+    paper = validate(
+        {
+            **RAW,
+            "flocking": {**RAW["flocking"], "controller": "simfc", "threat_scope": "siblings"},
+            "network": {"channel": {"channel_plan": "per-cluster"}},
+        }
+    )
+    assert AgentCore(paper, 2).recipients(Outgoing(MsgKind.BEACON)) == [3]
     assert AgentCore(sc, 0).recipients(Outgoing(MsgKind.STATUS, 1)) == [1]

@@ -298,9 +298,10 @@ def test_a_light_load_is_not_dropped() -> None:
 # --------------------------------------------------------------------------- multi-hop
 
 
-def two_cells() -> tuple[Runner, np.ndarray]:
-    """L11 - L12 on the backbone (100 m), each with one follower 15 m below-side."""
-    s, h = scenario({"shape": [2, 1]})
+def two_cells(plan: str = "per-cluster") -> tuple[Runner, np.ndarray]:
+    """L11 - L12 on the backbone (100 m), each with one follower 15 m below-side; the two
+    clusters on channels 36 and 40 (``per-cluster``) or both on 36 (``per-layer``)."""
+    s, h = scenario({"shape": [2, 1]}, {"channel_plan": plan})
     # ids: L11, L12, F11, F21
     pos = np.array([[0.0, 0, 100], [100.0, 0, 100], [0.0, 15, 90], [100.0, 15, 90]])
     return Runner(s, h, seed=6), pos
@@ -342,6 +343,16 @@ def test_a_broadcast_reaches_only_one_hop_link_partners() -> None:
     d = r.send(pos, [2], [[3, 0]], broadcast=True)  # F11 to F21 (another cluster) and L11
     assert d.dst.tolist() == [0]
     assert r.stats()["kinds"]["PING_REQUEST"]["lost"]["no_route"] == 1
+
+
+def test_a_broadcast_is_heard_by_every_radio_on_its_channel() -> None:
+    """With one channel per layer, F21 (another cluster's station on F11's channel) takes in
+    F11's broadcast frame; the backbone's L12, on 2.4 GHz with its AP on the same 5 GHz
+    channel, hears it through its AP radio."""
+    r, pos = two_cells("per-layer")
+    d = r.send(pos, [2], [[3, 0, 1]], broadcast=True)  # F11 to F21, L11 and L12
+    assert sorted(d.dst.tolist()) == [0, 1, 3]
+    assert r.stats()["kinds"]["PING_REQUEST"]["lost"]["no_route"] == 0
 
 
 # --------------------------------------------------------------------------- statistics

@@ -17,7 +17,7 @@ from simfc.errors import InputError
 
 
 def _threat_radius(params: FlockingParams) -> float:
-    return 2.0 * params.r1
+    return (4.0 if params.horizon_s > 0 else 2.0) * params.threat
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,8 @@ class ControllerSpec:
     Attributes:
         control: the pure control function.
         neighbor_radius: the radius (m) within which a UAV must know its neighbours, as a
-            function of the parameters (SIMFC: the threat range, ``2 r1``).
+            function of the parameters (SIMFC: twice the threat radius, four times with a
+            threat horizon).
         neighbors: which neighbours count: ``"siblings"`` (same leader, the paper's N_i) or
             ``"all"`` (every UAV in range, as boids and Olfati-Saber flock).
         messaging: ``"simfc"`` (Algorithm 2: adaptive leader period, threat-set gating) or

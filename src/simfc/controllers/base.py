@@ -31,6 +31,14 @@ class FlockingParams:
         r1: minimum safe distance R_min (m). r2: maximum link distance R_max (m).
         k1, k2: speed reconciliation gains of eq. (6) (1/s).
         v_max: speed limit of eq. (8) (m/s).
+        r_threat: radius of the threat set (3) and potential (5) (m); 0 means r1, the
+            paper's (:func:`simfc.separation.threat_radius`).
+        priority: separation before following (the layer scheme): the speed limit of eq. (8)
+            scales the follow term first, never the repulsion (False: eq. (8) as printed).
+        dz_max: the largest vertical offset from its layer a UAV may take to resolve a threat
+            (m); 0: no vertical resolution (the paper's horizontal commands).
+        horizon_s: threats are judged at the pair's closest approach within this time
+            (:func:`simfc.separation.closest_approach`); 0: at the present offset (the paper).
     """
 
     r1: float
@@ -38,10 +46,30 @@ class FlockingParams:
     k1: float
     k2: float
     v_max: float
+    r_threat: float = 0.0
+    priority: bool = False
+    dz_max: float = 0.0
+    horizon_s: float = 0.0
+
+    @property
+    def threat(self) -> float:
+        """The threat radius in use (m)."""
+        return self.r_threat if self.r_threat > 0.0 else self.r1
 
     @classmethod
     def from_section(cls, s: FlockingSection) -> FlockingParams:
-        return cls(r1=s.r1_m, r2=s.r2_m, k1=s.k1, k2=s.k2, v_max=s.v_max_mps)
+        from simfc.separation import threat_radius
+
+        return cls(
+            r1=s.r1_m,
+            r2=s.r2_m,
+            k1=s.k1,
+            k2=s.k2,
+            v_max=s.v_max_mps,
+            r_threat=threat_radius(s),
+            priority=s.threat_scope == "layer",
+            horizon_s=s.threat_horizon_s if s.threat_scope == "layer" else 0.0,
+        )
 
 
 @dataclass(frozen=True)
@@ -61,6 +89,9 @@ class Observation:
         pair_offset: ``(p, 3)`` known ``q_i - q_j`` (m).
         pair_vel: ``(p, 3)`` known velocity of the neighbour j (m/s).
         pair_threat: ``(p,)`` j is in i's threat set (eq. (3), or eq. (12) from RSS).
+        pair_rank: ``(p,)`` ``sign(i - j)`` of the pair's indices (the frame's sender gives j;
+            None where not given): a tie-break both UAVs of a pair agree on, e.g. which of
+            them takes the upper side in a vertical resolution.
     """
 
     pos: FloatArray
@@ -74,6 +105,7 @@ class Observation:
     pair_offset: FloatArray
     pair_vel: FloatArray
     pair_threat: BoolArray
+    pair_rank: IntArray | None = None
 
     @property
     def n(self) -> int:

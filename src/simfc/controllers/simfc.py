@@ -4,8 +4,10 @@ For a follower i with leader L (vectorised over all rows at once):
 
 - follow potential (4): ``phi = (r1 - d_iL)^2`` below r1, 0 in ``[r1, r2]``,
   ``(d_iL - r2)^2`` above r2, with ``d_iL = |q_i - q_L|``;
-- threat potential (5): ``phi_ij = (r1 - d_ij)^2`` for each j in the threat set (3)
-  ``T_i = {j : d_ij < r1}`` (the paper prints ``d_iL`` in (5); the text means ``d_ij``);
+- threat potential (5): ``phi_ij = (r_t - d_ij)^2`` for each j in the threat set (3)
+  ``T_i = {j : d_ij < r_t}`` (the paper prints ``d_iL`` in (5); the text means ``d_ij``);
+  the paper's r_t is r1; the default separation scheme widens it (:mod:`simfc.separation`),
+  so that the repulsion acts before a pair is closer than r1;
 - velocity (6): ``v'' = -k1 dphi/dq_i - k2 sum_j dphi_ij/dq_i``;
 - alignment (7): ``v''' = alpha v'' + v_L``;
 - speed limit (8): alpha is the largest value in [0, 1] with ``|alpha v'' + v_L| <= v_max``, in
@@ -23,6 +25,7 @@ import numpy as np
 
 from simfc.controllers import ControllerSpec
 from simfc.controllers.base import BoolArray, FloatArray, FlockingParams, IntArray, Observation
+from simfc.separation import closest_approach
 from simfc.trajectory import arc
 from simfc.vec import dot_rows, norm_rows
 
@@ -62,7 +65,7 @@ def threat_gradient(
 
     Args:
         n: number of rows. pair_i: ``(p,)`` row of each pair. offset: ``(p, 3)`` ``q_i - q_j``.
-        threat: ``(p,)`` bool, j in T_i. r1: the safe distance (m).
+        threat: ``(p,)`` bool, j in T_i. r1: the threat radius r_t (m).
     """
     if len(pair_i) == 0 or not np.any(threat):
         return np.zeros((n, 3))
@@ -104,20 +107,69 @@ def speed_limit_alpha(
     return alpha, vL
 
 
+VERTICAL_SIDE_M = 0.3  # a pair this far apart in altitude keeps its sides (barometric altitude)
+
+
+def vertical_resolution(
+    n: int, pair_i: IntArray, rank: IntArray, threat: BoolArray, r1: float, dz_max: float
+) -> FloatArray:
+    """The vertical command ``(n,)`` (m/s) that resolves threats vertically, as TCAS does.
+
+    Range alone (what RSS gives) says that a neighbour is close, not where: two UAVs that
+    cannot trust each other's bearing can still part vertically. Of each threatened pair the
+    higher-ranked UAV takes the upper side: row i's offset is ``dz_max`` times the sign of
+    ``sum_j sign(i - j)`` over its threat set, so a pair ends ``2 dz_max`` apart and the
+    middle one of three stays on its layer. The dynamics add it to the altitude hold; with
+    the default gain of 1/s the UAV settles that many metres off its layer, and goes back
+    when the threat is gone.
+    """
+    out = np.zeros(n)
+    if dz_max <= 0.0 or not np.any(threat):
+        return out
+    votes = np.bincount(pair_i[threat], weights=rank[threat].astype(np.float64), minlength=n)
+    out[:] = dz_max * np.clip(votes, -1.0, 1.0)
+    return out
+
+
 def control(obs: Observation, params: FlockingParams) -> FloatArray:
-    """Algorithm 1 for every row: the target velocity ``v'''`` ``(n, 3)`` (horizontal)."""
+    """Algorithm 1 for every row: the target velocity (eq. (7)) ``(n, 3)``.
+
+    The command is horizontal, but for the layer separation scheme's vertical resolution
+    (:func:`vertical_resolution`), whose offset rides on the altitude hold. With
+    ``params.priority`` the repulsion is kept whole and eq. (8)'s alpha scales the follow
+    term alone: ``alpha v_follow + (v_L + v_threat)``.
+    """
     qL, vL = predict_leader(obs)
     grad = follow_gradient(obs.pos - qL, params.r1, params.r2)
     v2 = -params.k1 * grad
+    v_sep = np.zeros_like(v2)
     if len(obs.pair_i):
-        v2 -= params.k2 * threat_gradient(
-            obs.n, obs.pair_i, obs.pair_offset, obs.pair_threat, params.r1
+        ahead = closest_approach(
+            obs.pair_offset, obs.vel[obs.pair_i] - obs.pair_vel, params.horizon_s
         )
-    v2[:, 2] = 0.0
+        v_sep = -params.k2 * threat_gradient(
+            obs.n, obs.pair_i, ahead, obs.pair_threat, params.threat
+        )
     vL = vL.copy()
     vL[:, 2] = 0.0
-    alpha, vL = speed_limit_alpha(v2, vL, params.v_max)
-    out = alpha[:, None] * v2 + vL
+    v2[:, 2] = 0.0
+    v_sep[:, 2] = 0.0
+    if params.priority:
+        # separation first: a UAV with a threat does not chase its leader meanwhile
+        threatened = np.any(v_sep != 0.0, axis=1)
+        v2[threatened] = 0.0
+        alpha, base = speed_limit_alpha(v2, vL + v_sep, params.v_max)
+    else:
+        v2 += v_sep
+        alpha, base = speed_limit_alpha(v2, vL, params.v_max)
+    out = alpha[:, None] * v2 + base
+    if len(obs.pair_i) and obs.pair_rank is not None:
+        # a pair already apart in altitude keeps its sides; level pairs part by rank
+        dz = obs.pair_offset[:, 2]
+        side = np.where(np.abs(dz) > VERTICAL_SIDE_M, np.sign(dz), obs.pair_rank)
+        out[:, 2] = vertical_resolution(
+            obs.n, obs.pair_i, side.astype(np.int64), obs.pair_threat, params.r1, params.dz_max
+        )
     out[~obs.has_leader] = 0.0
     return out
 

@@ -408,7 +408,9 @@ def _batches(todo: list[RunItem], batch_size: int, workers: int) -> list[list[in
 
     def cost(task: list[int]) -> int:
         return sum(
-            steps(todo[i].scenario) * build_hierarchy(todo[i].scenario.swarm).n for i in task
+            steps(todo[i].scenario)
+            * build_hierarchy(todo[i].scenario.swarm, todo[i].scenario.flocking).n
+            for i in task
         )
 
     return sorted(tasks, key=cost, reverse=True)

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from simfc import controllers, dynamics, protocol, sensing
+from simfc import controllers, dynamics, protocol, sensing, separation
 from simfc.controllers.base import Observation
 from simfc.network.base import MsgKind
 from simfc.network.topology import RadioTopology
@@ -91,6 +91,7 @@ def observation_row(obs: Observation, i: int) -> Observation:
         pair_offset=obs.pair_offset[sel],
         pair_vel=obs.pair_vel[sel],
         pair_threat=obs.pair_threat[sel],
+        pair_rank=None if obs.pair_rank is None else obs.pair_rank[sel],
     )
 
 
@@ -117,6 +118,7 @@ class AgentCore:
         self.neighbor_timeout_s = 3.0 * max(sc.timing.T1_s, sc.protocol.beacon_s)
         self.radius = self.spec.neighbor_radius(self.params)
         self.proto: protocol.ProtocolState | None = None
+        self.manoeuvring: NDArray[np.bool_] | None = None
         seed = sc.scenario.seed
         self._rng_protocol = stream(seed, "protocol", replica=i + 1)
         self.ping = (
@@ -138,10 +140,16 @@ class AgentCore:
         i = self.i
         if j == i:
             return False
-        same = bool(self.topo.uplink_channel[i] == self.topo.uplink_channel[j])
-        if self.spec.neighbors == "siblings":
-            same &= bool(self.h.parent[i] == self.h.parent[j])
-        return same
+        ij = np.array([i]), np.array([j])
+        return bool(
+            separation.hears_beacon(
+                self.h,
+                self.topo.uplink_channel,
+                self.spec.neighbors,
+                self.sc.flocking.threat_scope,
+                *ij,
+            )[0]
+        )
 
     def intended(self, kind: MsgKind, src: int, dst: int) -> bool:
         """Would the simulator deliver this message to this UAV?"""
@@ -231,7 +239,7 @@ class AgentCore:
         obs, pj = sensing.realistic_observation(
             self.kn,
             self.sc.sensing,
-            self.params.r1,
+            self.params.threat,
             self.params.r2,
             t,
             self._rows(own_pos),
@@ -240,19 +248,21 @@ class AgentCore:
             self._neighbor_ok(ki, kj),
             self.neighbor_timeout_s,
             self.radius,
+            range_threat=self.sc.flocking.threat_scope == "layer",
+            horizon_s=self.params.horizon_s,
         )
         mine = obs.pair_i == self.i
         self.threat = [int(j) for j in pj[mine & obs.pair_threat]]
-        return observation_row(obs, self.i)
+        row = observation_row(obs, self.i)
+        if self.sc.flocking.threat_scope == "layer":
+            self.manoeuvring = separation.manoeuvring(row, self.sc.protocol.speed_threshold_mps)
+        return row
 
     def _neighbor_ok(self, i: IntArray, j: IntArray) -> NDArray[np.bool_]:
-        """``Comms._neighbor_ok``: pairs the controller may treat as neighbours."""
-        h = self.h
-        if self.spec.neighbors == "all":
-            return i != j
-        if self.sc.flocking.threat_scope == "layer":
-            return (h.layer[i] == h.layer[j]) & (i != j)
-        return (h.parent[i] == h.parent[j]) & self.has_leader_all[i] & (i != j)
+        """Pairs the controller may treat as neighbours (:func:`separation.neighbor_ok`)."""
+        return separation.neighbor_ok(
+            self.h, self.spec.neighbors, self.sc.flocking.threat_scope, i, j
+        )
 
     def command(self, obs: Observation, t_mission: float | None, own_pos: FloatArray) -> FloatArray:
         """The horizontal target velocity ``(3,)``: the controller's, or the root's trajectory
@@ -320,7 +330,9 @@ class AgentCore:
         follower = bool(self.has_leader_all[self.i])
         if self.spec.messaging == "simfc":
             self.proto, status = protocol.leader_step(sc.timing, sc.protocol, self.proto, t, sp, om)
-            self.proto, loc, bea = protocol.follower_step(sc.timing, sc.protocol, self.proto, t)
+            self.proto, loc, bea = protocol.follower_step(
+                sc.timing, sc.protocol, self.proto, t, self.manoeuvring
+            )
             if status[0] and self.children:
                 out.extend(Outgoing(MsgKind.STATUS, c) for c in self.children)
                 self.logical["status"] += 1

@@ -2,8 +2,12 @@
 
 Every UAV has an *uplink*: layer-1 UAVs are on the 2.4 GHz ad hoc backbone (one shared channel),
 every other UAV is a station of its leader's 5 GHz access point. Every UAV with followers runs an
-*AP* for them on its cluster's channel (channels from ``cluster_channels``, cycled, default the
-eight non-overlapping 5 GHz channels, so clusters interfere only when they share one).
+*AP* for them on a 5 GHz channel from ``cluster_channels`` (default the eight non-overlapping
+5 GHz channels): with ``channel_plan = "per-layer"`` (the paper's assumption d; the default
+``"auto"`` uses it while no layer has more than ``per_layer_max_uavs`` UAVs)
+the APs serving one layer share that layer's channel, so the UAVs of a layer hear each other;
+with ``"per-cluster"`` the channels are cycled over the clusters, which then interfere only
+when they share one (and never hear each other otherwise).
 
 Routes follow the tree: a message from a follower climbs to its layer-1 ancestor through the
 APs, crosses the backbone (multi-hop, as the routing tables say), and descends to the
@@ -24,6 +28,20 @@ from simfc.swarm import Hierarchy
 IntArray = NDArray[np.int64]
 
 DEFAULT_5G_CHANNELS = (36, 40, 44, 48, 149, 153, 157, 161)
+
+
+def plan_of(section: ChannelSection, hierarchy: Hierarchy) -> str:
+    """The channel plan in force: ``"auto"`` is per-layer while no layer below the backbone
+    holds more than ``per_layer_max_uavs`` UAVs (one 5 GHz channel then carries the layer's
+    presence beacons in about a tenth of its airtime), per-cluster beyond."""
+    if section.channel_plan != "auto":
+        return section.channel_plan
+    counts = np.bincount(hierarchy.layer)[2:]
+    return (
+        "per-layer"
+        if counts.size == 0 or counts.max() <= section.per_layer_max_uavs
+        else ("per-cluster")
+    )
 
 
 @dataclass(frozen=True)
@@ -55,7 +73,11 @@ class RadioTopology:
         leads[parent[parent >= 0]] = True
         chans = tuple(section.cluster_channels or DEFAULT_5G_CHANNELS)
         ap = np.full(n, -1, dtype=np.int64)
-        ap[leads] = np.asarray([chans[k % len(chans)] for k in range(int(leads.sum()))])
+        if plan_of(section, hierarchy) == "per-layer":
+            # the paper's assumption d: the UAVs of one layer share a channel
+            ap[leads] = np.asarray(chans)[(hierarchy.layer[leads] - 1) % len(chans)]
+        else:
+            ap[leads] = np.asarray([chans[k % len(chans)] for k in range(int(leads.sum()))])
         up = np.where(backbone, section.backbone_channel, ap[np.maximum(parent, 0)])
         gateway = np.arange(n)
         for _ in range(hierarchy.depth):

@@ -128,17 +128,21 @@ class FrameSource:
         bc = tx.broadcast[row]
         every = all_(bc)
         b = np.arange(len(row)) if every else where_(bc)
-        if len(b):  # one frame per (message, channel), to one-hop link partners only
+        if len(b):  # one frame per (message, channel), to the radios on that channel
             s, d = (src, dst) if every else (src[b], dst[b])
             st_s, st_d = self._station_of[s], self._station_of[d]
             to_kid = st_d == s
             both = topo.backbone[s] & topo.backbone[d]
             ok = both | to_kid | (st_s == d) | ((st_s == st_d) & (st_s >= 0))
-            ok &= s != d
             ch = self._up_ci[s]
             if any_(to_kid):
                 ch[to_kid] = self._ap_ci[s[to_kid]]
             ch[both] = self.bb_chan
+            # a broadcast frame on the sender's uplink channel is heard by every radio tuned
+            # to that channel (another cluster's station or AP), as a Remote-ID-style beacon
+            tuned = (self._up_ci[d] == ch) | ((topo.ap_channel[d] >= 0) & (self._ap_ci[d] == ch))
+            ok |= tuned
+            ok &= s != d
             if not all_(ok):
                 cn.lose(self._run(s[~ok]), tx.kind[row[b[~ok]]], NO_ROUTE)
                 b, s, d, ch = b[ok], s[ok], d[ok], ch[ok]
@@ -147,12 +151,13 @@ class FrameSource:
                 o = np.argsort(group, kind="stable")
                 b, s, d, ch, group = b[o], s[o], d[o], ch[o], group[o]
             first = where_(first_of_runs(group))
-            bids = self._bids(len(first))
-            r = row[b[first]]
-            s, band = s[first], topo.link_band(s[first], d[first])  # the sensing's band
-            self._new.append(self._data_frames(tx, r, s, ch[first], band, bids))
-            rx = Receptions(bid=bids.repeat(np.diff(np.append(first, len(b)))), dst=d)
-            self._new_rx.append(rx)
+            if len(first):
+                bids = self._bids(len(first))
+                r = row[b[first]]
+                s, band = s[first], topo.link_band(s[first], d[first])  # the sensing's band
+                self._new.append(self._data_frames(tx, r, s, ch[first], band, bids))
+                rx = Receptions(bid=bids.repeat(np.diff(np.append(first, len(b)))), dst=d)
+                self._new_rx.append(rx)
         u = ints() if every else where_(~bc)
         if len(u):  # routed, one job per reception
             kind = tx.kind[row]

@@ -1,0 +1,178 @@
+"""The safety campaign: generated hierarchies of depth 2-4, 9 to 1,000 UAVs, several radii,
+trajectories and winds, many seeds, realistic sensing and the channel backend.
+
+For every case it prints the runs, the collisions (pairs closer than r1), the least separation,
+the worst pair's fraction of samples outside [r1, r2] after the first 15 s, and ACM with the
+presence beacons' share (the separation scheme's message cost). The pass line is the issue's:
+0 collisions and every pair inside [r1, r2] in >= 99 % of its samples after 15 s.
+
+    python benchmarks/safety.py                 # the whole campaign (20 seeds; ~1 h on 2 cores)
+    python benchmarks/safety.py --seeds 5 --quick
+    python benchmarks/safety.py --scheme siblings   # the paper's sibling-only scheme
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+from simfc import scenario as sc
+from simfc.simulation import simulate_many
+
+WAYPOINTS = "trajectory.waypoints_m=[[0,0],[300,0],[300,300],[0,300],[0,60]]"
+UNEVEN = [
+    # an explicit uneven tree: a deep branch, a wide cluster and a lone follower
+    "swarm.uav=["
+    + ",".join(
+        f"{{id='{i}',layer={lay}{',follows=' + repr(f) if f else ''}}}"
+        for i, lay, f in [
+            ("A", 1, None),
+            ("B", 1, "A"),
+            ("C", 1, "A"),
+            ("B1", 2, "B"),
+            ("B2", 2, "B"),
+            ("B11", 3, "B1"),
+            ("B12", 3, "B1"),
+            ("B111", 4, "B11"),
+            ("C1", 2, "C"),
+            ("C2", 2, "C"),
+            ("C3", 2, "C"),
+            ("C4", 2, "C"),
+            ("C5", 2, "C"),
+            ("C6", 2, "C"),
+            ("A1", 2, "A"),
+        ]
+    )
+    + "]",
+    "swarm.shape=null",
+]
+
+# B1 starts 95 m from its leader B, beyond the root's cluster: it must fly through A1..A3
+CROSSING = [
+    "swarm.shape=null",
+    "swarm.uav=[{id='A',layer=1},{id='B',layer=1,follows='A',position_m=[0,45]},"
+    "{id='A1',layer=2,follows='A',position_m=[-8,-20]},"
+    "{id='A2',layer=2,follows='A',position_m=[0,-20]},"
+    "{id='A3',layer=2,follows='A',position_m=[8,-20]},"
+    "{id='B1',layer=2,follows='B',position_m=[0,-50]},"
+    "{id='B2',layer=2,follows='B',position_m=[10,55]}]",
+    "trajectory.kind=waypoints",
+    "trajectory.waypoints_m=[[0,0],[150,0],[150,150]]",
+    "pingall.enabled=false",
+]
+
+# (name, base scenario, overrides)
+CASES: list[tuple[str, str, list[str]]] = [
+    ("paper line [3,2]", "line", []),
+    ("paper circle [3,2]", "circle", []),
+    ("[4] line, r 2/30", "line", ["swarm.shape=[4]", "flocking.r2_m=30"]),
+    (
+        "[5,3] circle, wind 6",
+        "circle",
+        ["swarm.shape=[5,3]", "wind.mean_mps=6", "wind.gust_sigma_mps=1.5"],
+    ),
+    (
+        "[3,4,3] waypoints, wind 4",
+        "line",
+        [
+            "swarm.shape=[3,4,3]",
+            "trajectory.kind=waypoints",
+            WAYPOINTS,
+            "wind.mean_mps=4",
+            "wind.gust_sigma_mps=1",
+        ],
+    ),
+    (
+        "[3,4,3] circle, r 5/100",
+        "circle",
+        ["swarm.shape=[3,4,3]", "flocking.r1_m=5", "flocking.r2_m=100", "swarm.layer_step_m=15"],
+    ),
+    (
+        "[2,3,2,3] line, r 10/100",
+        "line",
+        ["swarm.shape=[2,3,2,3]", "flocking.r1_m=10", "flocking.r2_m=100", "swarm.layer_step_m=25"],
+    ),
+    (
+        "[2,3,2,3] circle, wind 0",
+        "circle",
+        ["swarm.shape=[2,3,2,3]", "wind.mean_mps=0", "wind.gust_sigma_mps=0"],
+    ),
+    ("uneven tree waypoints", "line", [*UNEVEN, "trajectory.kind=waypoints", WAYPOINTS]),
+    ("size 200 circle", "circle", ["swarm.shape=null", "swarm.size=200"]),
+    ("crossing clusters", "line", CROSSING),
+    ("crossing clusters, ideal", "line", [*CROSSING, "sensing.mode=ideal"]),
+    ("size 1000 line", "line", ["swarm.shape=null", "swarm.size=1000", "pingall.enabled=false"]),
+]
+QUICK_S = 60.0
+
+
+def run_case(args: tuple[str, str, list[str], list[int], float | None, str]) -> dict[str, Any]:
+    name, base, overrides, seeds, duration, scheme = args
+    extra = [f"flocking.threat_scope={scheme}", "metrics.warmup_s=15"]
+    if scheme == "siblings":
+        extra += ["network.channel.channel_plan=per-cluster", "network.tick_spread_s=0"]
+    if duration is not None:
+        extra.append(f"scenario.duration_s={duration}")
+    scs = [sc.load(base, [*overrides, *extra, f"scenario.seed={s}"]) for s in seeds]
+    t0 = time.perf_counter()
+    results = simulate_many(scs)
+    wall = time.perf_counter() - t0
+    coll = sum(r.metrics["collisions"] for r in results)
+    seps = [r.metrics["min_separation"] for r in results if r.metrics["min_separation"] is not None]
+    outside = max(r.metrics["max_outside_fraction"] for r in results)
+    acm = sum(r.metrics["ACM"] for r in results) / len(results)
+    beacons = sum(r.metrics["messages"].get("beacon", {}).get("messages", 0) for r in results)
+    control = sum(r.metrics["control_messages"] for r in results)
+    return {
+        "case": name,
+        "n": results[0].metrics["n_uavs"],
+        "runs": len(results),
+        "collisions": coll,
+        "min_sep": min(seps) if seps else float("nan"),
+        "outside": outside,
+        "ACM": acm,
+        "beacon_share": beacons / control if control else 0.0,
+        "wall_s": wall,
+        "r1": scs[0].flocking.r1_m,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--quick", action="store_true", help=f"{QUICK_S:g} s flights")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scheme", choices=["layer", "siblings"], default="layer")
+    ap.add_argument("--only", help="run the cases whose name contains this")
+    a = ap.parse_args()
+    duration = QUICK_S if a.quick else None
+    cases = [c for c in CASES if a.only is None or a.only in c[0]]
+    jobs = []
+    for name, base, ov in cases:
+        seeds = list(range(1, a.seeds + 1))
+        if "1000" in name:
+            seeds = seeds[: max(1, a.seeds // 4)]
+        jobs.append((name, base, ov, seeds, duration, a.scheme))
+    print(f"scheme {a.scheme}; outside = worst pair's fraction outside [r1, r2] after warm-up")
+    print(
+        f"{'case':28s} {'n':>5s} {'runs':>4s} {'coll':>4s} {'min sep':>8s} {'outside':>8s} "
+        f"{'ACM':>8s} {'beacons':>8s} {'wall':>7s}"
+    )
+    total = 0
+    with ProcessPoolExecutor(a.workers) as pool:
+        for r in pool.map(run_case, jobs):
+            total += r["collisions"]
+            ok = r["collisions"] == 0 and r["outside"] <= 0.01
+            print(
+                f"{r['case']:28s} {r['n']:5d} {r['runs']:4d} {r['collisions']:4d} "
+                f"{r['min_sep']:8.2f} {r['outside']:8.4f} {r['ACM']:8.1f} "
+                f"{r['beacon_share']:8.1%} {r['wall_s']:6.0f}s {'ok' if ok else 'FAIL'}",
+                flush=True,
+            )
+    print(f"total collisions: {total}")
+
+
+if __name__ == "__main__":
+    main()

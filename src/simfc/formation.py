@@ -1,0 +1,303 @@
+"""Start formations: where every UAV is at t = 0, inside its leader's annulus.
+
+A generated start formation satisfies, at every depth and size (``docs/model.md``, "Start
+formations"):
+
+- every follower is inside ``[a, b]`` of its leader in 3-D, with ``a = r1 + r1`` and
+  ``b = r2 - max(r1, 0.1 (r2 - r1))``: inside the annulus of eq. (1) with room to spare;
+- no two UAVs of one layer are closer than ``min_gap = r_t + r1``, with r_t the threat
+  radius (:mod:`simfc.separation`), so that no UAV starts in another's threat set (UAVs of
+  different layers are a layer step apart in altitude);
+- the clusters do not overlap: a leader's children are laid out on rings round it so that the
+  discs that hold each child's whole subtree (its *extent*) are ``min_gap`` apart.
+
+Rings are filled from the inside out. First the layout is tried with the configured radii
+(``leader_spacing_m`` round the root, ``follower_radius_m`` round the other leaders: the
+paper's formation, unchanged where it fits); where a leader's children do not fit there, the
+ring grows to the smallest radius that holds them, then to more rings; if the configured
+radii cannot hold the tree at all, every ring is laid as tight as it may be (the *compact*
+layout). When even that does not fit in ``r2``, :class:`~simfc.errors.InputError` says so and
+names the parameters. The layout works on index arrays and is O(n) in the number of UAVs plus
+O(k) per leader with k children.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from simfc.errors import InputError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """The room a start formation has round each leader (m).
+
+    Attributes:
+        inner: least 3-D distance of a follower from its leader (``a``).
+        outer: greatest 3-D distance of a follower from its leader (``b``).
+        min_gap: least distance between two UAVs of one layer, and between two clusters.
+    """
+
+    inner: float
+    outer: float
+    min_gap: float
+
+    @classmethod
+    def of(cls, r1: float, r2: float, threat: float | None = None) -> Envelope:
+        """The envelope for the safe distance r1, the link distance r2 and the threat radius
+        (default r1): UAVs start ``threat + r1`` apart, outside each other's threat sets."""
+        gap = (threat if threat is not None else r1) + r1
+        return cls(inner=2.0 * r1, outer=r2 - max(r1, 0.1 * (r2 - r1)), min_gap=gap)
+
+
+AIM = 0.5  # followers go this far out (fraction of the annulus), away from the root
+
+
+class DoesNotFitError(Exception):
+    """A leader's children need more room than its annulus has."""
+
+    def __init__(self, leader: int, need_m: float, have_m: float) -> None:
+        super().__init__(leader, need_m, have_m)
+        self.leader, self.need_m, self.have_m = leader, need_m, have_m
+
+
+def ring_layout(
+    k: int, extent: float, start_m: float, inner_m: float, outer_m: float, min_gap: float
+) -> FloatArray:
+    """``k`` horizontal offsets on rings round a leader, for children of the given extent.
+
+    Neighbouring children on a ring are a chord ``2 rho sin(pi / m)`` apart, at least
+    ``2 extent + min_gap``; rings are ``2 extent + min_gap`` apart radially. The first ring is
+    at ``start_m`` (raised to the least radius that holds all ``k`` when one ring can), all
+    rings between ``inner_m`` and ``outer_m``.
+
+    Raises:
+        DoesNotFitError: (leader -1) if the rings would leave ``outer_m``.
+    """
+    if k == 0:
+        return np.zeros((0, 2))
+    gap = 2.0 * extent + min_gap
+    # a preferred radius beyond the annulus falls back to its middle, not its edge: eq. (4)
+    # has no force inside [r1, r2], so a follower started at the edge drifts out of it
+    rho = max(start_m, inner_m) if start_m <= outer_m else 0.5 * (inner_m + outer_m)
+    one_ring = gap / (2.0 * math.sin(math.pi / k)) if k > 1 else rho
+    if k == 1 or one_ring <= outer_m:
+        rho = max(rho, one_ring)
+        if rho > outer_m + 1e-9:
+            raise DoesNotFitError(-1, rho, outer_m)
+        ang = 2.0 * math.pi * np.arange(k) / k + math.pi / 2.0
+        return rho * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+    rho = max(inner_m, gap / 2.0)
+    radii: list[float] = []
+    counts: list[int] = []
+    left = k
+    while left > 0:
+        if rho > outer_m + 1e-9:
+            raise DoesNotFitError(-1, rho, outer_m)
+        fits = max(1, int(math.pi / math.asin(min(1.0, gap / (2.0 * rho)))))
+        take = min(fits, left)
+        radii.append(rho)
+        counts.append(take)
+        left -= take
+        rho += gap
+    out = []
+    for ring, (r, m) in enumerate(zip(radii, counts, strict=True)):
+        ang = 2.0 * math.pi * np.arange(m) / m + math.pi / 2.0 + 0.5 * ring * math.pi / max(m, 1)
+        out.append(r * np.stack([np.cos(ang), np.sin(ang)], axis=-1))
+    return np.concatenate(out)
+
+
+def _horizontal(distance_3d: float, dz: float) -> float:
+    return math.sqrt(max(distance_3d * distance_3d - dz * dz, 0.0))
+
+
+def tree_offsets(
+    parent: IntArray,
+    z: FloatArray,
+    root: int,
+    radius_of: FloatArray,
+    env: Envelope,
+) -> tuple[dict[int, FloatArray], dict[int, list[int]]]:
+    """Each leader's children's horizontal offsets (unrotated), bottom-up by extent.
+
+    Args:
+        parent: ``(n,)`` leader of each UAV, -1 for the root. z: ``(n,)`` altitudes.
+        radius_of: ``(n,)`` the preferred first-ring radius round each UAV (0: as tight as
+            the envelope allows).
+
+    Raises:
+        DoesNotFitError: naming the leader whose children do not fit.
+    """
+    n = len(parent)
+    children: dict[int, list[int]] = {}
+    for i, p in enumerate(parent.tolist()):
+        if p >= 0:
+            children.setdefault(p, []).append(i)
+    depth = np.zeros(n, dtype=np.int64)
+    for lead in _breadth_first(children, root):
+        for kid in children.get(lead, []):
+            depth[kid] = depth[lead] + 1
+    extent = np.zeros(n)
+    offsets: dict[int, FloatArray] = {}
+    for lead in sorted(children, key=lambda i: -int(depth[i])):
+        kids = children[lead]
+        dz = np.abs(z[kids] - z[lead])
+        inner = _horizontal(env.inner, float(dz.min()))
+        outer = _horizontal(env.outer, float(dz.max()))
+        e = float(max(extent[k] for k in kids))
+        start = float(radius_of[lead]) if radius_of[lead] > 0 else inner
+        try:
+            offs = ring_layout(len(kids), e, start, inner, outer, env.min_gap)
+        except DoesNotFitError as exc:
+            raise DoesNotFitError(lead, exc.need_m, exc.have_m) from None
+        offsets[lead] = offs
+        reach = np.hypot(offs[:, 0], offs[:, 1]) + extent[kids]
+        extent[lead] = float(reach.max())
+    return offsets, children
+
+
+def _breadth_first(children: dict[int, list[int]], root: int) -> list[int]:
+    order = [root]
+    for lead in order:
+        order.extend(children.get(lead, []))
+    return order
+
+
+def layout(
+    parent: IntArray,
+    z: FloatArray,
+    root: int,
+    preferred: FloatArray,
+    env: Envelope,
+    ids: tuple[str, ...],
+    r2_m: float,
+    interleave: bool = False,
+) -> tuple[dict[int, FloatArray], list[int], dict[int, list[int]]] | None:
+    """The start formation's offsets: the preferred radii where the tree fits, else compact.
+
+    Returns:
+        ``(offsets per leader, breadth-first order, children per leader)``, or None when
+        not even the compact layout fits and ``interleave`` allows the caller to fall back
+        on :func:`interleaved_positions`.
+
+    Raises:
+        InputError: when not even the compact layout fits in the annulus.
+    """
+    try:
+        offsets, children = tree_offsets(parent, z, root, preferred, env)
+    except DoesNotFitError:
+        try:
+            offsets, children = tree_offsets(parent, z, root, np.zeros(len(parent)), env)
+        except DoesNotFitError as exc:
+            if interleave:
+                return None
+            raise InputError(
+                "swarm",
+                f"the start formation does not fit: the followers of {ids[exc.leader]} need "
+                f"rings out to {exc.need_m:.1f} m but flocking.r2_m = {r2_m:g} leaves "
+                f"{exc.have_m:.1f} m (raise flocking.r2_m, lower flocking.r1_m, give fewer "
+                "followers per leader or more layers, or use swarm.size alone)",
+            ) from None
+    return offsets, _breadth_first(children, root), children
+
+
+def min_layer_gap(pos: FloatArray, layer: IntArray, below: float) -> float:
+    """The least distance between two UAVs of one layer, if below ``below`` (else inf)."""
+    from scipy.spatial import cKDTree
+
+    best = math.inf
+    for lay in np.unique(layer).tolist():
+        p = pos[layer == lay]
+        if len(p) < 2:
+            continue
+        tree = cKDTree(p)
+        pairs = tree.query_pairs(below, output_type="ndarray")
+        if len(pairs):
+            d = np.linalg.norm(p[pairs[:, 0]] - p[pairs[:, 1]], axis=1)
+            best = min(best, float(d.min()))
+    return best
+
+
+def interleaved_positions(
+    parent: IntArray,
+    layer: IntArray,
+    z: FloatArray,
+    root: int,
+    env: Envelope,
+    ids: tuple[str, ...],
+) -> FloatArray:
+    """Horizontal positions ``(n, 2)`` (root at the origin, unrotated) when clusters must
+    share ground: each layer is a hexagonal lattice of spacing ``min_gap``, and every leader,
+    breadth-first from the root, takes for its followers the free lattice points nearest to
+    it inside its annulus. Clusters interleave, so the separation scheme must see other
+    clusters (``threat_scope = "layer"``); every follower is still inside ``[a, b]`` of its
+    leader and no two UAVs of one layer are closer than ``min_gap``.
+
+    The assignment is greedy (breadth-first, each leader's followers at once): it may refuse
+    a tree that a better packing could hold.
+
+    Raises:
+        InputError: when a leader finds too few free points inside its annulus.
+    """
+    from scipy.spatial import cKDTree
+
+    n = len(parent)
+    children: dict[int, list[int]] = {}
+    for i, p in enumerate(parent.tolist()):
+        if p >= 0:
+            children.setdefault(p, []).append(i)
+    order = _breadth_first(children, root)
+    depth = np.zeros(n, dtype=np.int64)
+    for lead in order:
+        for kid in children.get(lead, []):
+            depth[kid] = depth[lead] + 1
+    g = env.min_gap
+    reach = float(depth.max() + 1) * env.outer
+    m = math.ceil(reach / g) + 1
+    a, b = np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1), indexing="ij")
+    pts = np.column_stack([(a + 0.5 * (b % 2)).ravel() * g, b.ravel() * g * math.sqrt(3) / 2])
+    pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= reach]
+    tree = cKDTree(pts)
+    free = {int(lay): np.ones(len(pts), dtype=bool) for lay in np.unique(layer).tolist()}
+    xy = np.zeros((n, 2))
+    xy[root] = 0.0
+    nearest = tree.query(np.zeros(2))[1]
+    free[int(layer[root])][nearest] = False
+    for lead in order:
+        kids = children.get(lead, [])
+        if not kids:
+            continue
+        by_layer: dict[int, list[int]] = {}
+        for kid in kids:
+            by_layer.setdefault(int(layer[kid]), []).append(kid)
+        for lay, group in by_layer.items():
+            dz = abs(float(z[group[0]] - z[lead]))
+            inner, outer = _horizontal(env.inner, dz), _horizontal(env.outer, dz)
+            cand = np.asarray(tree.query_ball_point(xy[lead], outer), dtype=np.int64)
+            if len(cand):
+                r = np.hypot(*(pts[cand] - xy[lead]).T)
+                cand = cand[(r >= inner) & free[lay][cand]]
+            if len(cand) < len(group):
+                raise InputError(
+                    "swarm",
+                    f"the start formation does not fit: {ids[lead]} has room for {len(cand)} "
+                    f"of its {len(group)} followers in layer {lay} inside [r1, r2] (raise "
+                    "flocking.r2_m, lower flocking.r1_m, or give fewer followers per leader)",
+                )
+            # nearest to a point part-way out, away from the root: clusters spread outwards
+            # and leave the ground nearer the root to the leaders still to come
+            out = xy[lead] - xy[root]
+            norm = math.hypot(out[0], out[1])
+            aim = xy[lead] + (out / norm * AIM * outer if norm > 0 else 0.0)
+            r = np.hypot(*(pts[cand] - aim).T)
+            take = cand[np.argsort(r, kind="stable")[: len(group)]]
+            xy[group] = pts[take]
+            free[lay][take] = False
+    return xy

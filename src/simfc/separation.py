@@ -1,0 +1,110 @@
+"""Separation: which UAVs a UAV keeps apart from, what it knows of them, at what radius.
+
+Two schemes, chosen by ``flocking.threat_scope`` (``docs/model.md``, "Separation"):
+
+- ``"siblings"``, the paper's: the neighbour set N_i of eq. (2) is the UAVs that follow the
+  same leader, and the threat set (3)/(12) is those closer than r1 (``threat_radius_m`` unset).
+  UAVs of other clusters are never seen: two clusters of one layer can collide.
+- ``"layer"``, the default: every UAV of one's own layer is a neighbour. Physically: the UAVs
+  of one layer share a channel (the paper's assumption d, ``network.channel.channel_plan =
+  "per-layer"``), so each UAV hears its layer's presence beacons, locations and statuses, and
+  ranges their senders by RSS; UAVs of other layers fly a layer step apart in altitude. The
+  threat set is every neighbour estimated within ``threat_radius_m`` (default ``r1 + max(r1,
+  4 m)``), by RSS (eq. (12) at that radius) or by the fused distance, now or at the pair's
+  closest approach within ``threat_horizon_s`` (:func:`closest_approach`: the relative
+  velocity from the beacons' reported velocities), so the repulsion of eq. (5) starts
+  before two UAVs are closer than r1, not after; threatened pairs also part vertically
+  (:func:`simfc.controllers.simfc.vertical_resolution`).
+
+Functions here are used by the simulator (all rows) and by a field agent (its own row).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from simfc.scenario import FlockingSection
+from simfc.vec import dot_rows
+
+if TYPE_CHECKING:
+    from simfc.controllers.base import Observation
+    from simfc.swarm import Hierarchy
+
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+
+def threat_radius(section: FlockingSection) -> float:
+    """The radius of the threat set (m): as given, else r1 for the paper's scheme and
+    ``r1 + max(r1, 4 m)`` for the layer scheme."""
+    if section.threat_radius_m is not None:
+        return section.threat_radius_m
+    if section.threat_scope == "siblings":
+        return section.r1_m
+    return section.r1_m + max(section.r1_m, 4.0)
+
+
+def neighbor_ok(h: Hierarchy, neighbors: str, scope: str, i: IntArray, j: IntArray) -> BoolArray:
+    """Pairs ``(i, j)`` that i may treat as neighbours.
+
+    Args:
+        neighbors: the controller's ``ControllerSpec.neighbors`` (``"all"`` or ``"siblings"``).
+        scope: ``flocking.threat_scope``.
+    """
+    if neighbors == "all":
+        return i != j
+    if scope == "layer":
+        return (h.layer[i] == h.layer[j]) & (i != j)
+    return (h.parent[i] == h.parent[j]) & (h.parent[i] >= 0) & (i != j)
+
+
+def hears_beacon(
+    h: Hierarchy, uplink_channel: IntArray, neighbors: str, scope: str, i: IntArray, j: IntArray
+) -> BoolArray:
+    """Does ``j`` take in ``i``'s presence beacon? It must share i's uplink channel and, for
+    sibling-scoped controllers under the paper's scheme, i's leader."""
+    same = uplink_channel[i] == uplink_channel[j]
+    if neighbors == "siblings" and scope == "siblings":
+        same &= h.parent[i] == h.parent[j]
+    return same & (i != j)
+
+
+def vertical_room(section: FlockingSection, altitudes: NDArray[np.float64]) -> float:
+    """The largest vertical offset (m) a UAV may take to resolve a threat (layer scheme):
+    ``1.5 r1``, less where two adjacent layers' offsets toward each other would leave them
+    closer than r1; 0 for the paper's scheme (horizontal commands only)."""
+    if section.threat_scope != "layer":
+        return 0.0
+    room = 1.5 * section.r1_m
+    if len(altitudes) > 1:
+        gap = float(np.min(np.abs(np.diff(altitudes))))
+        room = min(room, max(0.0, 0.5 * (gap - section.r1_m)))
+    return room
+
+
+def closest_approach(
+    offset: NDArray[np.float64], rel_vel: NDArray[np.float64], horizon_s: float
+) -> NDArray[np.float64]:
+    """Each pair's offset ``q_i - q_j`` at its closest approach within ``horizon_s``,
+    ``(p, 3)``: now, if the pair is parting or ``horizon_s`` is 0; else at
+    ``t* = min(-(dq . dv) / |dv|^2, horizon_s)`` with ``rel_vel = v_i - v_j``."""
+    if horizon_s <= 0.0 or len(offset) == 0:
+        return offset
+    dv2 = dot_rows(rel_vel, rel_vel)
+    closing = -dot_rows(offset, rel_vel)
+    t_star = np.divide(closing, dv2, out=np.zeros(len(offset)), where=dv2 > 1e-12)
+    t_star = np.clip(t_star, 0.0, horizon_s)
+    return offset + rel_vel * t_star[:, None]
+
+
+def manoeuvring(obs: Observation, threshold_mps: float) -> BoolArray:
+    """``(n,)`` followers whose horizontal velocity is more than ``threshold_mps`` off their
+    leader's known velocity (they fly through the formation, not with it), or that have a
+    threat (both of a closing pair must hear each other often)."""
+    dv = obs.vel[:, :2] - obs.leader_vel[:, :2]
+    off = obs.has_leader & (dot_rows(dv, dv) > threshold_mps * threshold_mps)
+    threatened = np.bincount(obs.pair_i[obs.pair_threat], minlength=obs.n) > 0
+    return off | (obs.has_leader & threatened)

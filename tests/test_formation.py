@@ -1,0 +1,132 @@
+"""Start formations and the separation scheme: properties over generated shapes and radii."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from simfc.errors import InputError
+from simfc.formation import Envelope, ring_layout
+from simfc.scenario import FlockingSection, SwarmSection
+from simfc.separation import hears_beacon, neighbor_ok, threat_radius
+from simfc.swarm import build_hierarchy, initial_positions, layer_altitudes
+
+
+def check_formation(section: SwarmSection, flocking: FlockingSection) -> None:
+    """Every follower inside the envelope of its leader, no two UAVs of a layer too close."""
+    h = build_hierarchy(section, flocking)
+    r1, r2, rt = flocking.r1_m, flocking.r2_m, threat_radius(flocking)
+    pos = initial_positions(
+        section, h, np.zeros(2), 0.3, r1, np.random.default_rng(0), r2, rt, flocking.threat_scope
+    )
+    env = Envelope.of(r1, r2, rt)
+    f, lead = h.pairs()
+    d = np.linalg.norm(pos[f] - pos[lead], axis=1)
+    assert np.all(d >= r1) and np.all(d <= r2)
+    assert np.all(d >= env.inner - 1e-6) and np.all(d <= env.outer + 1e-6)
+    for lay in np.unique(h.layer):
+        p = pos[h.layer == lay]
+        if len(p) > 1:
+            gap = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
+            gap[np.diag_indices(len(p))] = np.inf
+            assert gap.min() >= env.min_gap - 1e-6
+    alt = layer_altitudes(section, h.depth)
+    assert np.allclose(pos[:, 2], alt[h.layer - 1])
+
+
+@given(
+    shape=st.lists(st.integers(1, 4), min_size=1, max_size=4),
+    r1=st.floats(1.0, 10.0),
+    r2=st.floats(30.0, 100.0),
+    scope=st.sampled_from(["layer", "siblings"]),
+)
+def test_generated_start_formations_are_inside_the_annulus(
+    shape: list[int], r1: float, r2: float, scope: str
+) -> None:
+    flocking = FlockingSection(r1_m=r1, r2_m=r2, threat_scope=scope)
+    section = SwarmSection(shape=shape, layer_step_m=max(10.0, 3 * r1))
+    try:
+        check_formation(section, flocking)
+    except InputError as exc:
+        # refused only when the tree cannot fit, in one line that names the parameters
+        assert exc.field == "swarm" and "r2_m" in str(exc) and "\n" not in str(exc)
+
+
+@pytest.mark.parametrize("n", [5, 9, 10, 30, 100, 200, 1000])
+def test_a_size_alone_gives_a_hierarchy_that_fits(n: int) -> None:
+    section = SwarmSection(size=n)
+    check_formation(section, FlockingSection())
+    h = build_hierarchy(section, FlockingSection())
+    assert h.n == n and int(np.sum(h.parent < 0)) == 1
+
+
+def test_nine_uavs_alone_are_the_papers_swarm() -> None:
+    assert (
+        build_hierarchy(SwarmSection(size=9)).ids == build_hierarchy(SwarmSection(shape=[3, 2])).ids
+    )
+
+
+def test_the_papers_formation_is_unchanged() -> None:
+    """Where the configured radii fit, they are used: the paper's rings of 40 m and 15 m."""
+    section = SwarmSection(shape=[3, 2])
+    h = build_hierarchy(section)
+    pos = initial_positions(section, h, np.zeros(2), 0.0, 2.0, np.random.default_rng(0), 70.0)
+    kids = h.children(h.root)
+    assert np.allclose(np.hypot(pos[kids, 0], pos[kids, 1]), 40.0)
+    for lead in (1, 2):
+        f = h.children(lead)
+        r = np.hypot(*(pos[f, :2] - pos[lead, :2]).T)
+        assert np.allclose(r, 15.0)
+
+
+def test_ring_layout_spacing() -> None:
+    """Children on a ring are at least 2 extent + gap apart; rings stay inside the outer radius."""
+    offs = ring_layout(7, extent=3.0, start_m=5.0, inner_m=4.0, outer_m=60.0, min_gap=8.0)
+    d = np.linalg.norm(offs[:, None] - offs[None, :], axis=-1)
+    d[np.diag_indices(7)] = np.inf
+    assert d.min() >= 2 * 3.0 + 8.0 - 1e-9
+    assert np.hypot(offs[:, 0], offs[:, 1]).max() <= 60.0
+    many = ring_layout(40, extent=0.0, start_m=0.0, inner_m=4.0, outer_m=60.0, min_gap=8.0)
+    d = np.linalg.norm(many[:, None] - many[None, :], axis=-1)
+    d[np.diag_indices(40)] = np.inf
+    assert d.min() >= 8.0 - 1e-9 and np.hypot(*many.T).min() >= 4.0 - 1e-9
+
+
+def test_an_impossible_formation_is_refused_in_one_line() -> None:
+    with pytest.raises(InputError) as err:
+        check_formation(
+            SwarmSection(shape=[1, 400]),
+            FlockingSection(r1_m=2.0, r2_m=30.0, threat_scope="siblings"),
+        )
+    assert err.value.field == "swarm" and "flocking.r2_m" in str(err.value)
+
+
+def test_threat_radius_defaults() -> None:
+    assert threat_radius(FlockingSection(threat_scope="siblings")) == 2.0
+    assert threat_radius(FlockingSection()) == 6.0
+    assert threat_radius(FlockingSection(r1_m=10.0, r2_m=100.0)) == 20.0
+    assert threat_radius(FlockingSection(threat_radius_m=3.0)) == 3.0
+    with pytest.raises(ValueError):
+        FlockingSection(threat_radius_m=1.0)  # below r1
+
+
+def test_neighbour_scopes() -> None:
+    h = build_hierarchy(SwarmSection(shape=[3, 2]))
+    i, j = np.meshgrid(np.arange(h.n), np.arange(h.n), indexing="ij")
+    i, j = i.ravel(), j.ravel()
+    sib = neighbor_ok(h, "siblings", "siblings", i, j)
+    lay = neighbor_ok(h, "siblings", "layer", i, j)
+    same_parent = (h.parent[i] == h.parent[j]) & (h.parent[i] >= 0) & (i != j)
+    assert np.array_equal(sib, same_parent)
+    assert np.array_equal(lay, (h.layer[i] == h.layer[j]) & (i != j))
+    assert np.array_equal(neighbor_ok(h, "all", "siblings", i, j), i != j)
+    # F11 (under the root) and F21 (under L12) share layer 2, not a leader
+    a, b = np.array([h.index("F11")]), np.array([h.index("F21")])
+    assert lay[a[0] * h.n + b[0]] and not sib[a[0] * h.n + b[0]]
+    chan = np.where(h.layer == 1, 1, 36)  # the per-layer plan: layer 2 on one 5 GHz channel
+    assert hears_beacon(h, chan, "siblings", "layer", a, b)[0]
+    assert not hears_beacon(h, chan, "siblings", "siblings", a, b)[0]
+    chan_cluster = np.where(h.layer == 1, 1, 36 + 4 * h.parent)
+    assert not hears_beacon(h, chan_cluster, "siblings", "layer", a, b)[0]
