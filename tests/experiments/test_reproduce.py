@@ -1,4 +1,4 @@
-"""``simfc reproduce``: every row of the paper's tables, mean +- std over seeds, claims checked."""
+"""``simfc reproduce``: every row of the paper's tables, mean and 95 % CI over seeds, claims."""
 
 from __future__ import annotations
 
@@ -27,14 +27,25 @@ def rep(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-de
 def test_every_row_of_the_papers_tables_with_mean_and_std(rep) -> None:  # type: ignore[no-untyped-def]
     r, _ = rep
     t2, t3, t4 = r.tables["table2"], r.tables["table3"], r.tables["table4"]
+    t6, t6_totals = r.tables["table6"], r.tables["table6_totals"]
     assert len(t2.rows) == len(paper.paper_table("table2_metrics_by_trajectory")) == 16
     assert len(t3.rows) == len(paper.paper_table("table3_broadcast_periods")) == 12
     assert len(t4.rows) == 12  # 6 sizes x (simfc, apf-lf)
-    for t in (t2, t3, t4):
+    assert [(x["follower"], x["leader"]) for x in t6.rows] == [
+        ("F11", "L11"),
+        ("L12", "L11"),
+        ("F21", "L12"),
+    ]
+    assert t6_totals.rows[0]["NTAD_m_paper"] == 253.24
+    for t in (t2, t3, t4, t6, t6_totals):
         for row in t.rows:
             for c in t.columns:
                 assert row[f"{c}_n"] == 2
                 assert math.isfinite(row[f"{c}_mean"]) and row[f"{c}_std"] >= 0.0
+                # two seeds: the 95 % half-width is t_{0.975, 1} s / sqrt(2) = 12.706 s / 1.414
+                assert row[f"{c}_ci95"] == pytest.approx(12.7062047 * row[f"{c}_std"] / 2**0.5)
+    # Table 6's NTAD is the sum of its three pairs' TAD, seed by seed, so in the mean too
+    assert t6_totals.rows[0]["NTAD_m_mean"] == pytest.approx(sum(x["TAD_m_mean"] for x in t6.rows))
     # the paper's values sit beside ours
     f11 = next(x for x in t2.rows if x["follower"] == "F11" and x["trajectory"] == "line")
     assert f11["TAD_m_paper"] == 20.69 and f11["EECR_percent_paper"] == 2.0
@@ -46,12 +57,13 @@ def test_every_row_of_the_papers_tables_with_mean_and_std(rep) -> None:  # type:
 
 def test_report_files_and_claims(rep) -> None:  # type: ignore[no-untyped-def]
     r, out = rep
-    for name in ("table2", "table2_totals", "table3", "table4"):
+    for name in ("table2", "table2_totals", "table3", "table4", "table6", "table6_totals"):
         rows = list(csv.DictReader((out / f"{name}.csv").read_text().splitlines()))
         assert len(rows) == len(r.tables[name].rows)
         assert pq.read_table(out / f"{name}.parquet").num_rows == len(rows)
     text = (out / "REPORT.md").read_text()
-    assert "Table 3" in text and "| 3 | 5 | line |" in text
+    assert "Table 3" in text and "| 3 | 5 | line |" in text and "## Table 6" in text
+    assert "TAD_m ours/paper" in text and "95 % confidence interval" in text
     texts = {c.text for c in r.claims}
     assert {
         "EECR < 3 % for every pair",
@@ -60,10 +72,10 @@ def test_report_files_and_claims(rep) -> None:  # type: ignore[no-untyped-def]
         "NLP lowest near (3 s, 5 s) (round)",
         "ACM grows with N (simfc)",
         "NTAD grows with N (apf-lf)",
+        "AAD at most 0.21 m/s for every pair",
     } <= texts
     for c in r.claims:
-        assert f"**{c.text}**" in text
-        assert ("does not hold" if not c.holds else "holds") in text
+        assert f"**{c.text}** ({c.table}): {c.verdict};" in text
     pngs = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert pngs == [
         "line_distances.png",

@@ -1,10 +1,12 @@
-"""``simfc reproduce``: regenerate the paper's Tables 2-4 and Figures 4/5, beside the paper's.
+"""``simfc reproduce``: regenerate the paper's Tables 2-4 and 6 and Figures 4/5, beside the paper's.
 
 Runs go through the sweep engine (:func:`simfc.experiments.sweep.run_many`): a resumable ledger
 in ``DIR/ledger.sqlite``, a local pool or a Dask cluster, compatible runs batched into one
-vectorised state. Then every table is printed with the paper's value and ours (mean +- std over
-the seeds), and ``DIR`` receives ``REPORT.md`` (tables, figures, the paper's claims as holds /
-does not hold), each table as CSV and Parquet, and the figures as PNG.
+vectorised state. Then every table is printed with the paper's value and ours (mean +- the 95 %
+confidence interval over the seeds, and the ratio ours / paper, flagged where it is off by more
+than 2x), and ``DIR`` receives ``REPORT.md`` (tables, magnitude gaps, figures, the paper's
+claims as holds / does not hold / cannot be tested), each table as CSV and Parquet, and the
+figures as PNG.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from simfc.experiments import paper
 from simfc.experiments.ledger import LEDGER_NAME, Ledger
 from simfc.experiments.sweep import RunItem, run_many, scenario_key
 
-WHICH = ("table2", "table3", "table4", "figures", "all")
+WHICH = ("table2", "table3", "table4", "table6", "figures", "all")
 BATCH_SIZE = 64
 
 
@@ -56,18 +58,29 @@ DIGITS = {
 }
 
 
+def _ratio_cell(r: dict[str, Any], c: str) -> str:
+    x = r.get(f"{c}_ratio", float("nan"))
+    if x is None or math.isnan(x):
+        return "-"
+    return f"**{x:.2f} (>2x)**" if r.get(f"{c}_flag") else f"{x:.2f}"
+
+
+def _ours_cell(r: dict[str, Any], c: str, d: int) -> str:
+    ci = r.get(f"{c}_ci95", float("nan"))
+    return f"{_fmt(r[c + '_mean'], d)} ± {_fmt(ci, d)}"
+
+
 def table_markdown(t: paper.Table, labels: list[str]) -> str:
-    """A reproduced table as Markdown: labels, then ``paper | ours (mean +- std)`` per column."""
-    head = labels + [f"{c} paper | {c} ours" for c in t.columns]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * (len(labels) + 2 * len(t.columns))]
+    """A reproduced table as Markdown: labels, then ``paper | ours (mean ± 95 % CI) | ours/paper``
+    per column, the ratio in bold where it is off by more than 2x."""
+    head = labels + [f"{c} paper | {c} ours | {c} ours/paper" for c in t.columns]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * (len(labels) + 3 * len(t.columns))]
     for r in t.rows:
         cells = [str(r[k]) if not isinstance(r[k], float) else f"{r[k]:g}" for k in labels]
         for c in t.columns:
             d = DIGITS.get(c, 2)
-            cells.append(
-                f"{_fmt(r[c + '_paper'], d)} | {_fmt(r[c + '_mean'], d)} +- "
-                f"{_fmt(r[c + '_std'], d)}"
-            )
+            paper_value = _fmt(r[c + "_paper"], d)
+            cells.append(f"{paper_value} | {_ours_cell(r, c, d)} | {_ratio_cell(r, c)}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -77,6 +90,8 @@ LABELS = {
     "table2_totals": ["trajectory"],
     "table3": ["T21_s", "T22_s", "trajectory"],
     "table4": ["number_of_uavs", "method"],
+    "table6": ["follower", "leader"],
+    "table6_totals": ["scenario"],
 }
 
 
@@ -84,21 +99,19 @@ def print_table(t: paper.Table) -> None:
     from rich.console import Console
     from rich.table import Table as RichTable
 
-    rt = RichTable(title=f"{t.name}: paper | ours (mean +- std)")
+    rt = RichTable(title=f"{t.name}: paper | ours (mean ± 95 % CI) | ours/paper")
     labels = LABELS[t.name]
     for k in labels:
         rt.add_column(k)
     for c in t.columns:
         rt.add_column(f"{c}\npaper", justify="right")
         rt.add_column(f"{c}\nours", justify="right")
+        rt.add_column(f"{c}\nratio", justify="right")
     for r in t.rows:
         cells = [str(r[k]) if not isinstance(r[k], float) else f"{r[k]:g}" for k in labels]
         for c in t.columns:
             d = DIGITS.get(c, 2)
-            cells += [
-                _fmt(r[c + "_paper"], d),
-                f"{_fmt(r[c + '_mean'], d)} ± {_fmt(r[c + '_std'], d)}",
-            ]
+            cells += [_fmt(r[c + "_paper"], d), _ours_cell(r, c, d), _ratio_cell(r, c)]
         rt.add_row(*cells)
     Console().print(rt)
 
@@ -182,6 +195,8 @@ def reproduce(
         runs += paper.table3_runs(seed_list, extra)
     if which in ("table4", "all"):
         runs += paper.table4_runs(seed_list, ctrls, extra)
+    if which in ("table6", "all"):
+        runs += paper.table6_runs(seed_list, extra)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     keyed: dict[str, paper.Run] = {}
@@ -218,7 +233,11 @@ def reproduce(
         tables["table3"] = paper.table3(results, runs)
     if which in ("table4", "all"):
         tables["table4"] = paper.table4(results, runs, ctrls)
-    found = paper.claims(tables.get("table2"), tables.get("table3"), tables.get("table4"))
+    if which in ("table6", "all"):
+        tables["table6"], tables["table6_totals"] = paper.table6(results, runs)
+    found = paper.claims(
+        tables.get("table2"), tables.get("table3"), tables.get("table4"), tables.get("table6")
+    )
     files: list[Path] = []
     for t in tables.values():
         files += _write_table(t, out)
@@ -235,8 +254,7 @@ def reproduce(
         for t in tables.values():
             print_table(t)
         for claim in found:
-            verdict = "holds" if claim.holds else "does not hold"
-            print(f"[{claim.table}] {claim.text}: {verdict} ({claim.evidence})")
+            print(f"[{claim.table}] {claim.text}: {claim.verdict} ({claim.evidence})")
         print(f"{len(items)} runs, {wall:.1f} s; report in {report}")
     return rep
 
@@ -244,29 +262,39 @@ def reproduce(
 def report_markdown(
     rep: Reproduction, seeds: int, ctrls: list[str], backend: str | None, out: Path
 ) -> str:
-    """``REPORT.md``: every table beside the paper's, the figures, and the claims."""
+    """``REPORT.md``: the tables beside the paper's, magnitude gaps, figures and claims."""
     parts = [
         "# Reproduction of the SIMFC paper's experiments\n",
         f"{rep.runs} runs, {seeds} seeds each, network backend "
-        f"`{backend or 'channel'}`; {rep.wall_s:.1f} s wall. Cells: the paper's value, then "
-        "ours as mean +- standard deviation over the seeds. Metric definitions: "
-        "`docs/model.md` (AAD and NAAD divide by the flight time, which the paper's own numbers "
-        "do not).\n",
+        f"`{backend or 'channel'}`; {rep.wall_s:.1f} s wall. Cells: the paper's value; ours as "
+        "the mean over the seeds ± the half-width of its 95 % confidence interval (Student's t, "
+        "n - 1 degrees of freedom; `-` with one seed); and the ratio ours / paper, in bold and "
+        f"marked `>2x` where the magnitude is off by more than {paper.MAGNITUDE_FACTOR:g}x "
+        "either way. Metric definitions: `docs/model.md` (AAD and NAAD divide by the flight "
+        "time, which the paper's own numbers do not).\n",
     ]
     titles = {
         "table2": "Table 2: metrics per follower-leader pair, (T21, T22) = (3 s, 5 s)",
         "table2_totals": "Table 2: network totals",
         "table3": "Table 3: leader broadcast periods",
         "table4": f"Table 4: methods by swarm size (round trajectory; {', '.join(ctrls)})",
+        "table6": "Table 6: the prototype (built-in `prototype` scenario, Table 5), per pair",
+        "table6_totals": "Table 6: network totals",
     }
     for name, t in rep.tables.items():
         parts.append(f"## {titles[name]}\n\n{table_markdown(t, LABELS[name])}\n")
+    gaps = [(name, g) for name, t in rep.tables.items() for g in paper.magnitude_gaps(t)]
+    if gaps:
+        parts.append(f"## Magnitude gaps (ours / paper beyond {paper.MAGNITUDE_FACTOR:g}x)\n")
+        parts += [
+            f"- {name} {col}: {n} of {len(rep.tables[name].rows)} rows flagged; ratio "
+            f"{lo:.2f} to {hi:.2f}"
+            for name, (col, lo, hi, n) in gaps
+        ]
+        parts.append("")
     if rep.claims:
         parts.append("## The paper's claims\n")
-        parts += [
-            f"- **{c.text}** ({c.table}): {'holds' if c.holds else 'does not hold'}; {c.evidence}."
-            for c in rep.claims
-        ]
+        parts += [f"- **{c.text}** ({c.table}): {c.verdict}; {c.evidence}." for c in rep.claims]
         parts.append("")
     figs = sorted(p for p in rep.files if p.suffix == ".png")
     if figs:
