@@ -1,4 +1,5 @@
-"""The baseline controllers (APF leader-follower, boids, Olfati-Saber) against their equations.
+"""The baseline controllers (APF leader-follower, boids, Olfati-Saber, Vásárhelyi) against their
+equations.
 
 Each law is checked as a pure function on hand-built observations, then as a flock through
 :func:`simfc.simulate` on the line scenario with ideal sensing and network.
@@ -15,10 +16,10 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from simfc import controllers
-from simfc.controllers import apf_lf, boids, olfati_saber
+from simfc.controllers import apf_lf, boids, olfati_saber, vasarhelyi
 from simfc.controllers.base import FlockingParams, Observation
 
-BASELINES = ("apf-lf", "boids", "olfati-saber")
+BASELINES = ("apf-lf", "boids", "olfati-saber", "vasarhelyi")
 P = FlockingParams(r1=2.0, r2=70.0, k1=0.5, k2=0.5, v_max=15.0)
 
 
@@ -74,6 +75,7 @@ def test_neighbour_radii() -> None:
     assert controllers.spec("apf-lf").neighbor_radius(P) == P.r2
     assert controllers.spec("boids").neighbor_radius(P) == pytest.approx(2 * 19.0)
     assert controllers.spec("olfati-saber").neighbor_radius(P) == pytest.approx(1.2 * 19.0)
+    assert controllers.spec("vasarhelyi").neighbor_radius(P) == P.r2
 
 
 @pytest.mark.parametrize(
@@ -297,6 +299,106 @@ def test_olfati_control_integrates_over_one_period() -> None:
     assert olfati_saber.DT == 0.1
 
 
+# --------------------------------------------------------------------------- Vásárhelyi
+
+
+def test_vasarhelyi_published_parameters() -> None:
+    """The optimized values of Vásárhelyi et al. (2018), as cited in docs/baselines.md."""
+    v = vasarhelyi
+    assert (v.R0_REP, v.P_REP) == (25.0, 0.13)
+    assert (v.R0_FRICT, v.C_FRICT, v.V_FRICT, v.P_FRICT, v.A_FRICT) == (85.3, 0.05, 0.63, 3.2, 4.16)
+    assert (v.R0_SHILL, v.V_SHILL, v.P_SHILL, v.A_SHILL) == (0.3, 13.6, 3.55, 3.02)
+
+
+def test_braking_curve_by_hand() -> None:
+    a, p = 3.02, 3.55
+    r = np.array([-1.0, 0.0, 0.1, 4.0])
+    # 0.1 m: r p = 0.355 < a / p = 0.8507 (linear); 4 m: sqrt(2 * 3.02 * 4 - 0.8507^2)
+    np.testing.assert_allclose(
+        vasarhelyi.braking_curve(r, a, p), [0.0, 0.0, 0.355, 4.841105], rtol=1e-6
+    )
+    knee = a / p**2  # the two branches meet at r p = a / p, both equal to a / p
+    below, above = vasarhelyi.braking_curve(np.array([knee - 1e-9, knee + 1e-9]), a, p)
+    assert below == pytest.approx(a / p, abs=1e-7) and above == pytest.approx(a / p, abs=1e-4)
+    rr = np.linspace(0.0, 50.0, 2001)
+    assert np.all(np.diff(vasarhelyi.braking_curve(rr, a, p)) >= 0.0)  # non-decreasing
+    # the stopping distance inverts the square-root branch: D(r(13.6)) = 13.6
+    stop = vasarhelyi.stopping_distance(13.6, a, p)
+    assert stop == pytest.approx((13.6**2 + (a / p) ** 2) / (2 * a))
+    assert vasarhelyi.braking_curve(np.array([stop]), a, p)[0] == pytest.approx(13.6)
+
+
+def test_vasarhelyi_arena_radius() -> None:
+    # 25 + 0.3 + (13.6^2 + (3.02 / 3.55)^2) / (2 * 3.02) = 56.042 m
+    assert vasarhelyi.arena_radius(P) == pytest.approx(56.0424, abs=1e-3)
+    tight = FlockingParams(r1=2.0, r2=40.0, k1=0.5, k2=0.5, v_max=15.0)
+    assert vasarhelyi.arena_radius(tight) == 38.0  # capped at r2 - r1
+
+
+def test_vasarhelyi_repulsion_by_hand() -> None:
+    pair_i = np.array([0, 0, 1])
+    off = np.array([[10.0, 0.0, 0.0], [0.0, -20.0, 0.0], [30.0, 0.0, 0.0]])  # q_i - q_j
+    v = vasarhelyi.repulsion(2, pair_i, off)
+    # 0.13 (25 - 10) = 1.95 east; 0.13 (25 - 20) = 0.65 south; 30 m > r0_rep: nothing
+    np.testing.assert_allclose(v[0], [1.95, -0.65, 0.0])
+    np.testing.assert_array_equal(v[1], 0.0)
+
+
+def test_vasarhelyi_alignment_slack_grows_with_distance() -> None:
+    vel = np.zeros((2, 3))
+    pair_i = np.array([0, 1])
+    off = np.array([[20.0, 0.0, 0.0], [100.0, 0.0, 0.0]])
+    pair_vel = np.array([[5.0, 0.0, 0.0], [5.0, 0.0, 0.0]])
+    v = vasarhelyi.alignment(2, pair_i, off, pair_vel, vel)
+    # 20 m < r0_frict: slack v_frict = 0.63; 0.05 (5 - 0.63) = 0.2185 toward the neighbour's v
+    np.testing.assert_allclose(v[0], [0.2185, 0.0, 0.0])
+    # 100 m: slack D(14.7, 4.16, 3.2) = sqrt(2 4.16 14.7 - 1.3^2) = 10.98 m/s > 5: nothing
+    assert vasarhelyi.braking_curve(np.array([14.7]), 4.16, 3.2)[0] == pytest.approx(
+        10.98244, rel=1e-5
+    )
+    np.testing.assert_array_equal(v[1], 0.0)
+    # a difference within the slack is not damped
+    small = vasarhelyi.alignment(1, np.array([0]), off[:1], np.array([[0.5, 0.0, 0.0]]), vel[:1])
+    np.testing.assert_array_equal(small, 0.0)
+
+
+def test_vasarhelyi_arena_by_hand() -> None:
+    R = vasarhelyi.arena_radius(P)
+    leader = np.array([[0.0, 0.0, 100.0]] * 3)
+    vL = np.array([[10.0, 0.0, 0.0]] * 3)
+    pos = np.array([[10.0, 0.0, 100.0], [40.0, 0.0, 100.0], [0.0, -60.0, 100.0]])
+    v = vasarhelyi.arena(pos, vL.copy(), leader, vL, R)
+    # 10 m from the leader: 45.7 m from the wall, D = 16.6 m/s > 13.6: the wall is idle
+    np.testing.assert_array_equal(v[0], 0.0)
+    # 40 m: r_is - r0_shill = 15.742 m, D = sqrt(2 3.02 15.742 - 0.7237) = 9.713 m/s; the
+    # shill moves 13.6 m/s toward the leader relative to the UAV: (13.6 - 9.713) west
+    wall = math.sqrt(2 * 3.02 * (R - 40.0 - 0.3) - (3.02 / 3.55) ** 2)
+    assert wall == pytest.approx(9.713, abs=1e-3)
+    np.testing.assert_allclose(v[1], [-(13.6 - wall), 0.0, 0.0])
+    # outside the arena: the whole difference, 13.6 m/s back toward the leader (north)
+    np.testing.assert_allclose(v[2], [0.0, 13.6, 0.0])
+
+
+def test_vasarhelyi_control_sums_its_terms() -> None:
+    pos = [[0, 0, 100], [12, 0, 100], [12, 30, 100]]
+    vel = [[10, 0, 0], [8, 1, 0], [9, -2, 0]]
+    obs = make_obs(pos, vel)
+    q = np.asarray(pos, dtype=np.float64)
+    v = np.asarray(vel, dtype=np.float64)
+    expect = v[0].copy()  # the leader's velocity in place of v_flock
+    for j in (0, 2):
+        d = np.linalg.norm(q[1] - q[j])
+        if d < 25.0:
+            expect += 0.13 * (25.0 - d) * (q[1] - q[j]) / d
+        dv = v[j] - v[1]
+        s = np.linalg.norm(dv)
+        if s > 0.63:
+            expect += 0.05 * (s - 0.63) * dv / s
+    # 12 m from the leader: the arena wall is idle
+    expect[2] = 0.0
+    np.testing.assert_allclose(vasarhelyi.control(obs, P)[1], expect)
+
+
 # --------------------------------------------------------------------------- common properties
 
 coords = hnp.arrays(
@@ -336,12 +438,15 @@ def test_no_pairs_and_coincident_neighbours_are_safe(name: str) -> None:
 # --------------------------------------------------------------------------- flocks
 
 
-@pytest.mark.parametrize("name", BASELINES)
-def test_flock_stays_cohesive_on_the_line(name: str) -> None:
+@pytest.mark.parametrize(
+    ("name", "base"), [*((b, "line") for b in BASELINES), ("vasarhelyi", "circle")]
+)
+def test_flock_stays_cohesive(name: str, base: str) -> None:
+    """Every baseline on the paper's line; Vásárhelyi's on the round trajectory too."""
     from simfc import scenario, simulate
 
     sc = scenario.load(
-        "line",
+        base,
         [
             f'flocking.controller="{name}"',
             'sensing.mode="ideal"',
@@ -368,7 +473,7 @@ def test_flock_stays_cohesive_on_the_line(name: str) -> None:
         assert np.all(d[t >= sc.metrics.warmup_s] <= sc.flocking.r2_m)
 
 
-@pytest.mark.parametrize("name", ["apf-lf", "boids", "olfati-saber"])
+@pytest.mark.parametrize("name", BASELINES)
 def test_broadcast_pattern_sends_n_times_duration_over_period(name: str) -> None:
     """[24]'s pattern: every UAV broadcasts its full state every T1, nothing else (ACM)."""
     from simfc import scenario as sc

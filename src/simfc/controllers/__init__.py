@@ -46,6 +46,7 @@ _REGISTRY: dict[str, str | ControllerSpec] = {
     "apf-lf": "simfc.controllers.apf_lf:SPEC",
     "boids": "simfc.controllers.boids:SPEC",
     "olfati-saber": "simfc.controllers.olfati_saber:SPEC",
+    "vasarhelyi": "simfc.controllers.vasarhelyi:SPEC",
 }
 
 
