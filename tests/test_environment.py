@@ -64,3 +64,33 @@ def test_random_streams_are_independent_per_subsystem() -> None:
     b = stream(1, "init").random(8)
     assert not np.array_equal(a, b)
     np.testing.assert_array_equal(a, stream(1, "wind").random(8))
+
+
+@pytest.mark.parametrize("rho", [0.5, 0.9])
+def test_correlated_gusts_keep_sigma_and_tau_and_have_correlation_rho(rho: float) -> None:
+    """Over many runs of a 2-UAV swarm: each gust an OU of sigma, tau; across UAVs corr rho."""
+    sec = WindSection(gust_sigma_mps=0.5, gust_tau_s=2.0, gust_correlation=rho)
+    rng = np.random.default_rng(5)
+    runs, dt = 8_000, 0.1
+    g0 = np.stack([environment.initial_gusts(sec, 2, rng) for _ in range(runs)])  # (runs, 2, 2)
+    g = g0
+    for _ in range(20):
+        g = np.stack([environment.step_gusts(sec, x, dt, rng) for x in g])
+    for x in (g0, g):
+        assert abs(float(x.std()) - 0.5) < 0.02
+        across = float(np.mean(x[:, 0] * x[:, 1]) / 0.25)
+        assert abs(across - rho) < 0.04
+    over_t = float(np.mean(g0 * g) / 0.25)
+    assert abs(over_t - math.exp(-1.0)) < 0.04
+
+
+def test_zero_correlation_draws_what_it_always_drew() -> None:
+    sec = WindSection(gust_correlation=0.0)
+    rng, ref = np.random.default_rng(2), np.random.default_rng(2)
+    g = environment.initial_gusts(sec, 3, rng)
+    np.testing.assert_array_equal(g, 0.5 * ref.standard_normal((3, 2)))
+    a = math.exp(-0.1 / 2.0)
+    np.testing.assert_array_equal(
+        environment.step_gusts(sec, g, 0.1, rng),
+        a * g + 0.5 * math.sqrt(1 - a * a) * ref.standard_normal((3, 2)),
+    )

@@ -9,6 +9,12 @@ exactly at the control period:
     g(t + dt) = g(t) e^(-dt/tau) + sigma sqrt(1 - e^(-2 dt/tau)) xi,   xi ~ N(0, I).
 
 It starts in its stationary distribution, so there is no transient.
+
+With ``gust_correlation = rho > 0`` each innovation (and the start) is
+``sqrt(rho) xi_c + sqrt(1 - rho) xi_i``, ``xi_c`` one draw for the whole swarm of a run: every
+gust stays an OU process of the same sigma and tau, and two UAVs' gusts have correlation rho at
+every time (turbulence is correlated over the gust length scale, hundreds of metres at 100 m
+altitude, more than a flock's size). ``rho = 0`` draws exactly what it always drew.
 """
 
 from __future__ import annotations
@@ -29,9 +35,20 @@ def mean_wind(section: WindSection) -> FloatArray:
     return section.mean_mps * np.array([math.cos(a), math.sin(a)])
 
 
+def _innovations(
+    section: WindSection, shape: tuple[int, ...], rng: np.random.Generator
+) -> FloatArray:
+    """Standard normal draws ``shape`` ``(n, 2)``, correlated ``gust_correlation`` across rows."""
+    rho = section.gust_correlation
+    if rho == 0.0:
+        return rng.standard_normal(shape)
+    common = rng.standard_normal((1, shape[1]))
+    return math.sqrt(rho) * common + math.sqrt(1.0 - rho) * rng.standard_normal(shape)
+
+
 def initial_gusts(section: WindSection, n: int, rng: np.random.Generator) -> FloatArray:
     """Gusts ``(n, 2)`` drawn from the stationary distribution."""
-    return section.gust_sigma_mps * rng.standard_normal((n, 2))
+    return section.gust_sigma_mps * _innovations(section, (n, 2), rng)
 
 
 def step_gusts(
@@ -42,4 +59,4 @@ def step_gusts(
         return gust
     a = math.exp(-dt / section.gust_tau_s)
     b = section.gust_sigma_mps * math.sqrt(1.0 - a * a)
-    return a * gust + b * rng.standard_normal(gust.shape)
+    return a * gust + b * _innovations(section, gust.shape, rng)

@@ -155,12 +155,17 @@ class TrajectorySection(_Model):
 
 
 class WindSection(_Model):
-    """``[wind]``: mean wind plus an Ornstein-Uhlenbeck gust per UAV (see ``environment``)."""
+    """``[wind]``: mean wind plus an Ornstein-Uhlenbeck gust per UAV (see ``environment``).
+
+    ``gust_correlation``: the correlation coefficient between two UAVs' gusts (0: independent,
+    the default; 1: one gust for the whole swarm).
+    """
 
     mean_mps: NonNegFloat = 2.0
     direction_deg: float = 45.0
     gust_sigma_mps: NonNegFloat = 0.5
     gust_tau_s: PositiveFloat = 2.0
+    gust_correlation: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
 
 
 class VehicleSection(_Model):
