@@ -49,7 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_field_commands(sub)
     rp = sub.add_parser("reproduce", help="regenerate the paper's tables and figures")
     rp.add_argument(
-        "part", nargs="?", default="all", help="table2 | table3 | table4 | figures | all (default)"
+        "part",
+        nargs="?",
+        default="all",
+        help="table2 | table3 | table4 | table6 | figures | all (default) | layers | sensitivity",
     )
     rp.add_argument("--seeds", type=int, default=10, help="seeds per experiment (default 10)")
     rp.add_argument("--out", type=Path, default=Path("reproduction"), help="output folder")

@@ -27,7 +27,8 @@ from simfc.experiments import paper
 from simfc.experiments.ledger import LEDGER_NAME, Ledger
 from simfc.experiments.sweep import RunItem, run_many, scenario_key
 
-WHICH = ("table2", "table3", "table4", "table6", "figures", "all")
+WHICH = ("table2", "table3", "table4", "table6", "figures", "all", "layers", "sensitivity")
+STUDIES = ("layers", "sensitivity")  # experiments beyond the paper's tables, not in ``all``
 BATCH_SIZE = 64
 
 
@@ -149,6 +150,43 @@ def _figures(out: Path, seed: int, extra: list[str]) -> list[Path]:
     return files
 
 
+def run_keyed(
+    runs: list[paper.Run],
+    out: Path,
+    workers: int | None = None,
+    dask_address: str | None = None,
+    progress: bool = True,
+) -> tuple[dict[str, dict[str, Any]], list[str], list[paper.Run]]:
+    """Run ``runs`` (one per distinct key) through the ledger in ``out``.
+
+    Returns the metrics of the finished runs by run key, the errors of the failed ones, and
+    the distinct runs.
+    """
+    keyed: dict[str, paper.Run] = {}
+    for r in runs:
+        keyed.setdefault(r.key, r)
+    items = [
+        RunItem(scenario_key(r.scenario), r.scenario, {}, {}, r.scenario.scenario.seed)
+        for r in keyed.values()
+    ]
+    key_of = {r.key: it.key for r, it in zip(keyed.values(), items, strict=True)}
+    if items:
+        run_many(
+            items,
+            out,
+            workers=workers,
+            dask_address=dask_address,
+            progress=progress,
+            batch_size=BATCH_SIZE,
+        )
+    with Ledger(out / LEDGER_NAME) as ledger:
+        ledger_rows = ledger.rows(list(key_of.values()))
+        rows = {row.key: row.metrics_dict() for row in ledger_rows}
+        failed = [row.error or "failed" for row in ledger_rows if row.status == "failed"]
+    results = {k: rows[v] for k, v in key_of.items() if rows.get(v) is not None}
+    return results, failed, list(keyed.values())
+
+
 def reproduce(
     which: str = "all",
     seeds: int = 10,
@@ -184,6 +222,8 @@ def reproduce(
         extra.append(f"network.backend={backend}")
     seed_list = list(range(1, seeds + 1))
     t0 = time.perf_counter()
+    if which in STUDIES:
+        return _study(which, seed_list, Path(out), extra, workers, dask_address, progress, echo)
     runs: list[paper.Run] = []
     if which in ("table2", "all"):
         runs += [
@@ -199,33 +239,7 @@ def reproduce(
         runs += paper.table6_runs(seed_list, extra)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    keyed: dict[str, paper.Run] = {}
-    for r in runs:
-        keyed.setdefault(r.key, r)
-    items = [
-        RunItem(scenario_key(r.scenario), r.scenario, {}, {}, r.scenario.scenario.seed)
-        for r in keyed.values()
-    ]
-    key_of = {r.key: it.key for r, it in zip(keyed.values(), items, strict=True)}
-    if items:
-        run_many(
-            items,
-            out,
-            workers=workers,
-            dask_address=dask_address,
-            progress=progress,
-            batch_size=BATCH_SIZE,
-        )
-    with Ledger(out / LEDGER_NAME) as ledger:
-        ledger_rows = ledger.rows(list(key_of.values()))
-        rows = {row.key: row.metrics_dict() for row in ledger_rows}
-        failed = [row.error or "failed" for row in ledger_rows if row.status == "failed"]
-    results: dict[str, dict[str, Any]] = {}
-    for k, v in key_of.items():
-        m = rows.get(v)
-        if m is not None:
-            results[k] = m
-    runs = list(keyed.values())
+    results, failed, runs = run_keyed(runs, out, workers, dask_address, progress)
     tables: dict[str, paper.Table] = {}
     if which in ("table2", "all"):
         tables["table2"], tables["table2_totals"] = paper.table2(results, runs)
@@ -245,7 +259,7 @@ def reproduce(
         files += _figures(out, 1, extra)
     wall = time.perf_counter() - t0
     rep = Reproduction(
-        tables=tables, claims=found, wall_s=wall, runs=len(items), files=files, failed=failed
+        tables=tables, claims=found, wall_s=wall, runs=len(runs), files=files, failed=failed
     )
     report = out / "REPORT.md"
     report.write_text(report_markdown(rep, seeds, ctrls, backend, out))
@@ -255,8 +269,69 @@ def reproduce(
             print_table(t)
         for claim in found:
             print(f"[{claim.table}] {claim.text}: {claim.verdict} ({claim.evidence})")
-        print(f"{len(items)} runs, {wall:.1f} s; report in {report}")
+        print(f"{len(runs)} runs, {wall:.1f} s; report in {report}")
     return rep
+
+
+def _study(
+    which: str,
+    seeds: list[int],
+    out: Path,
+    extra: list[str],
+    workers: int | None,
+    dask_address: str | None,
+    progress: bool,
+    echo: bool,
+) -> Reproduction:
+    """``layers`` (per-layer TAD hypotheses) or ``sensitivity`` (NLP over (T21, T22))."""
+    from simfc.experiments import layers, sensitivity
+
+    t0 = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    if which == "layers":
+        results, failed, runs = run_keyed(
+            layers.runs(seeds, extra), out, workers, dask_address, progress
+        )
+        rows = layers.summarise(results, runs)
+        files = layers.write(rows, out)
+        text = layers.markdown(rows)
+    else:
+        results, failed, runs = run_keyed(
+            sensitivity.runs(seeds), out, workers, dask_address, progress
+        )
+        points = sensitivity.summarise(results, runs)
+        more = ["paper", sensitivity.most_varying(points)]
+        ns3_runs = _ns3_points([c for c in more if c is not None])
+        if ns3_runs:
+            r3, f3, ns3_runs = run_keyed(ns3_runs, out, 1, dask_address, progress)
+            failed += f3
+            points += sensitivity.summarise(r3, ns3_runs)
+            runs += ns3_runs
+        files = sensitivity.write(points, out)
+        text = sensitivity.markdown(points)
+    wall = time.perf_counter() - t0
+    report = out / "REPORT.md"
+    report.write_text(
+        f"# simfc reproduce {which}\n\n{len(runs)} runs, {wall:.1f} s wall.\n\n{text}"
+    )
+    if echo:
+        print(text)
+        print(f"{len(runs)} runs, {wall:.1f} s; report in {report}")
+    return Reproduction(
+        tables={}, claims=[], wall_s=wall, runs=len(runs), files=[*files, report], failed=failed
+    )
+
+
+def _ns3_points(conditions: list[str]) -> list[paper.Run]:
+    """One seed of ``conditions`` on ns-3, or nothing when ns-3 is not installed."""
+    from simfc import network
+    from simfc.experiments import sensitivity
+
+    try:
+        network.get("ns3")
+    except InputError:  # an optional backend: missing is not an error of the study
+        return []
+    return sensitivity.runs([1], backend="ns3", conditions=conditions)
 
 
 def report_markdown(
