@@ -1,0 +1,94 @@
+"""The layers and sensitivity studies' summaries, on synthetic metrics."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from simfc.experiments import layers, paper, sensitivity
+from simfc.experiments.sensitivity import Point
+
+
+def _points(nlp: list[float], ci: float = 1.0) -> list[Point]:
+    return [
+        Point("c", "channel", a, b, v, ci, 100.0, 200.0, 3)
+        for (a, b), v in zip(paper.TABLE3_PERIODS, nlp, strict=True)
+    ]
+
+
+def test_u_shape_needs_an_inner_minimum_and_higher_ends() -> None:
+    # the paper's own line column: 21, 15, 12, 4, 6, 25 -> a U, lowest at (3, 5)
+    assert sensitivity.u_shape(_points([21, 15, 12, 4, 6, 25])) == (
+        True,
+        "lowest 4.0 at (3 s, 5 s)",
+    )
+    # constant: no pattern at all
+    is_u, where = sensitivity.u_shape(_points([0, 0, 0, 0, 0, 0]))
+    assert not is_u and where == "NLP 0 everywhere"
+    # lowest at an end: monotone, not a U
+    assert not sensitivity.u_shape(_points([1, 2, 3, 4, 5, 6]))[0]
+    # inner minimum but an end within the confidence intervals of it: not shown
+    assert not sensitivity.u_shape(_points([5, 9, 9, 4, 9, 9], ci=1.0))[0]
+    assert sensitivity.u_shape(_points([7, 9, 9, 4, 9, 9], ci=1.0))[0]
+
+
+def test_most_varying_condition() -> None:
+    pts = [Point("paper", "channel", a, b, 0.0, 0.0, 1.0, 1.0, 3) for a, b in paper.TABLE3_PERIODS]
+    lossy = [
+        Point("tx -36 dB", "channel", a, b, v, 1.0, 1.0, 1.0, 3)
+        for (a, b), v in zip(paper.TABLE3_PERIODS, [30, 10, 9, 8, 9, 40], strict=True)
+    ]
+    mild = [
+        Point("ping 10x rate", "channel", a, b, 1.0, 1.0, 1.0, 1.0, 3)
+        for a, b in paper.TABLE3_PERIODS
+    ]
+    assert sensitivity.most_varying(pts + lossy + mild) == "tx -36 dB"
+
+
+def test_sensitivity_runs_cover_every_condition_and_period() -> None:
+    runs = sensitivity.runs([1, 2])
+    assert len(runs) == len(sensitivity.CONDITIONS) * 6 * 2
+    r = next(x for x in runs if x.labels["condition"] == "tx -32 dB")
+    assert (
+        r.scenario.sensing.rss.A_2g4_dbm == -52.0
+        and r.scenario.sensing.rss.A_5g_dbm == pytest.approx(-58.4)
+    )
+    big = next(x for x in runs if x.labels["condition"] == "30 UAVs")
+    assert big.scenario.swarm.shape == [3, 9]
+
+
+def _metrics(tads: dict[tuple[str, str], float], ntad: float) -> dict[str, object]:
+    return {
+        "pairs": [
+            {"follower": f, "leader": lead, "TAD": t, "MAD": t / 10}
+            for (f, lead), t in tads.items()
+        ],
+        "NTAD": ntad,
+    }
+
+
+def test_layers_summary_splits_root_led_pairs_from_the_others() -> None:
+    runs = [
+        r
+        for r in layers.runs([1, 2])
+        if r.labels["target"] == "line (T2)" and r.labels["profile"] == "default"
+    ]
+    assert len(runs) == 2
+    results = {
+        runs[0].key: _metrics(
+            {("F11", "L11"): 30.0, ("L12", "L11"): 10.0, ("F21", "L12"): 5.0}, 45.0
+        ),
+        runs[1].key: _metrics(
+            {("F11", "L11"): 20.0, ("L12", "L11"): 20.0, ("F21", "L12"): 15.0}, 55.0
+        ),
+    }
+    (row,) = layers.summarise(results, runs)
+    assert row.root_tad_m == pytest.approx(20.0)  # (30 + 10 + 20 + 20) / 4
+    assert row.other_tad_m == pytest.approx(10.0)  # (5 + 15) / 2
+    assert row.ratio == pytest.approx(2.0)
+    assert row.ntad_m == pytest.approx(50.0)
+    # the paper's line: (20.69 + 22.03 + 21.05 + 17.42) / 4 over (8.98 + 10.06 + 5.97 + 8.10) / 4
+    assert row.paper_ratio == pytest.approx(20.2975 / 8.2775, rel=1e-4)
+    assert row.paper_ntad_m == 114.31
+    assert math.isclose(row.ntad_ci95_m, paper.ci_halfwidth(math.sqrt(50.0), 2))
