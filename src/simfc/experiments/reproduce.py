@@ -183,7 +183,11 @@ def run_keyed(
         ledger_rows = ledger.rows(list(key_of.values()))
         rows = {row.key: row.metrics_dict() for row in ledger_rows}
         failed = [row.error or "failed" for row in ledger_rows if row.status == "failed"]
-    results = {k: rows[v] for k, v in key_of.items() if rows.get(v) is not None}
+    results: dict[str, dict[str, Any]] = {}
+    for k, v in key_of.items():
+        m = rows.get(v)
+        if m is not None:
+            results[k] = m
     return results, failed, list(keyed.values())
 
 
