@@ -240,6 +240,7 @@ def figure(points: list[Point], path: Path) -> Path:
         ax.set_xlabel("(T21, T22) (s)")
         ax.set_title(f"{factor}")
         ax.set_yscale("symlog", linthresh=10.0)
+        ax.set_ylim(bottom=0.0)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     axes[0].set_ylabel("NLP (lost pings per run, mean ± 95 % CI)")
