@@ -104,12 +104,14 @@ def _progress_runner(quiet: bool) -> tuple[Callable[[float, float], None] | None
 
 def cmd_run(args: argparse.Namespace) -> int:
     from simfc import report, scenario
+    from simfc.outdir import RUN_FILES, check_out_dir
     from simfc.results import write_run
     from simfc.simulation import build_world, simulate
 
     sc = scenario.load(args.scenario, args.overrides)
     build_world(sc)  # every input check before anything runs or is written
     out = args.out or Path("runs") / f"{sc.scenario.name}-seed{sc.scenario.seed}"
+    check_out_dir(out, RUN_FILES, scenario_inputs(args.scenario, sc))
     progress, bar = _progress_runner(args.quiet)
     try:
         result = simulate(sc, progress)
@@ -120,6 +122,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.quiet:
         report.print_run(result.metrics, out)
     return 0
+
+
+def scenario_inputs(spec: str, sc: Any) -> list[Path]:
+    """The files a run reads: the scenario file (unless a built-in) and a recorded track."""
+    files = [Path(spec)] if Path(spec).is_file() else []
+    if sc.trajectory.kind == "track" and sc.trajectory.file:
+        files.append(Path(sc.trajectory.file))
+    return files
 
 
 def cmd_scenarios(_: argparse.Namespace) -> int:

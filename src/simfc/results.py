@@ -1,8 +1,9 @@
 """Run output: ``metrics.json``, ``trajectory.parquet`` and the resolved ``scenario.toml``.
 
 A run is written into a temporary folder beside the destination and renamed into place at the
-end, so a failed or interrupted run leaves no half-written folder; an existing destination is
-replaced only once the new one is complete. ``metrics.json`` is written with sorted keys and
+end, so a failed or interrupted run leaves no half-written folder; in an existing run folder
+each file is replaced by an atomic rename once all of the new ones are complete, and nothing
+else is touched (the folder itself was checked first: :mod:`simfc.outdir`). ``metrics.json`` is written with sorted keys and
 NaN as ``null``, so the same scenario and seed give byte-identical files.
 """
 
@@ -52,7 +53,13 @@ def trajectory_table(columns: dict[str, np.ndarray]) -> pa.Table:
 
 @contextmanager
 def atomic_dir(out: Path) -> Iterator[Path]:
-    """Yield a temporary folder that becomes ``out`` only if the block finishes."""
+    """Yield a temporary folder whose files become ``out``'s only if the block finishes.
+
+    A new ``out`` is the temporary folder renamed into place (all or nothing). An existing
+    ``out`` (a folder :func:`simfc.outdir.check_out_dir` accepted) keeps its place: each file is
+    replaced on its own by an atomic rename, ``metrics.json`` last, and nothing else in it is
+    renamed or deleted.
+    """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
@@ -61,16 +68,16 @@ def atomic_dir(out: Path) -> Iterator[Path]:
     tmp.chmod(0o777 & ~umask)
     try:
         yield tmp
+        if out.is_dir() and not out.is_symlink():
+            names = sorted(os.listdir(tmp), key=lambda name: (name == "metrics.json", name))
+            for name in names:
+                os.replace(tmp / name, out / name)
+            tmp.rmdir()
+        else:
+            os.replace(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    old = None
-    if out.exists():
-        old = out.parent / f".{out.name}.old-{os.getpid()}"
-        os.replace(out, old)
-    os.replace(tmp, out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 @contextmanager

@@ -15,6 +15,7 @@ Units are SI throughout and carried in the key names (``r1_m``, ``T0_s``, ``v_ma
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -23,11 +24,13 @@ from typing import Annotated, Any, Literal
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from simfc import limits as lim
 from simfc.errors import InputError
 
-PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-Vec2 = tuple[float, float]
+# every number is finite and in a range (simfc.limits; docs/model.md, "Input limits")
+PositiveFloat = Annotated[float, Field(gt=0.0, le=lim.MAX_MAGNITUDE, allow_inf_nan=False)]
+NonNegFloat = Annotated[float, Field(ge=0.0, le=lim.MAX_MAGNITUDE, allow_inf_nan=False)]
+Vec2 = lim.Vec2
 
 # Defaults, named (paper Table 1 where the paper gives them).
 DEFAULT_R1_M = 2.0
@@ -47,17 +50,17 @@ class _Model(BaseModel):
 class ScenarioSection(_Model):
     """``[scenario]``: name, root seed and duration (``None``: until the root's path ends)."""
 
-    name: str = "unnamed"
-    seed: Annotated[int, Field(ge=0)] = 1
-    duration_s: PositiveFloat | None = None
+    name: lim.Name = "unnamed"
+    seed: lim.Seed = 1
+    duration_s: lim.Duration | None = None
 
 
 class UavSpec(_Model):
     """One UAV of the explicit swarm form (``[[swarm.uav]]``)."""
 
-    id: Annotated[str, Field(min_length=1)]
-    layer: Annotated[int, Field(ge=1)]
-    follows: str | None = None
+    id: Annotated[str, Field(min_length=1, max_length=lim.MAX_NAME)]
+    layer: lim.Layer
+    follows: Annotated[str, Field(max_length=lim.MAX_NAME)] | None = None
     position_m: Vec2 | None = None
 
 
@@ -71,15 +74,15 @@ class SwarmSection(_Model):
     spiral for clusters too big for one ring).
     """
 
-    shape: list[Annotated[int, Field(ge=1)]] | None = None
-    size: Annotated[int, Field(ge=1)] | None = None
-    backbone: Annotated[int, Field(ge=1)] | None = None
-    uav: list[UavSpec] | None = None
-    layer_altitude_m: list[float] | None = None
-    layer_step_m: PositiveFloat = 10.0
-    leader_spacing_m: PositiveFloat = 40.0
-    follower_radius_m: PositiveFloat = 15.0
-    initial_jitter_m: NonNegFloat = 0.0
+    shape: Annotated[list[lim.UavCount], Field(max_length=lim.MAX_DEPTH)] | None = None
+    size: lim.UavCount | None = None
+    backbone: lim.UavCount | None = None
+    uav: Annotated[list[UavSpec], Field(max_length=lim.MAX_LIST)] | None = None
+    layer_altitude_m: Annotated[list[lim.Altitude], Field(max_length=lim.MAX_DEPTH)] | None = None
+    layer_step_m: lim.Metres = 10.0
+    leader_spacing_m: lim.Metres = 40.0
+    follower_radius_m: lim.Metres = 15.0
+    initial_jitter_m: lim.MetresOrZero = 0.0
 
     @model_validator(mode="after")
     def _one_form(self) -> SwarmSection:
@@ -90,6 +93,9 @@ class SwarmSection(_Model):
             raise ValueError("shape must not be empty")
         if self.uav is not None and len(self.uav) == 0:
             raise ValueError("the swarm is empty")
+        n = lim.swarm_size(self)
+        if n > lim.MAX_UAVS:
+            raise ValueError(f"{n} UAVs: more than the {lim.MAX_UAVS} a scenario may hold")
         if self.size is not None:
             backbone = self.backbone if self.backbone is not None else 1
             if backbone > self.size:
@@ -108,13 +114,13 @@ class FlockingSection(_Model):
     """
 
     controller: str = "simfc"
-    r1_m: PositiveFloat = DEFAULT_R1_M
-    r2_m: PositiveFloat = DEFAULT_R2_M
-    k1: PositiveFloat = 0.5
-    k2: PositiveFloat = 0.5
-    v_max_mps: PositiveFloat = DEFAULT_V_MAX_MPS
+    r1_m: lim.Metres = DEFAULT_R1_M
+    r2_m: lim.Metres = DEFAULT_R2_M
+    k1: lim.Gain = 0.5
+    k2: lim.Gain = 0.5
+    v_max_mps: lim.Speed = DEFAULT_V_MAX_MPS
     threat_scope: Literal["siblings", "layer"] = "siblings"
-    root_gain_per_s: NonNegFloat = 0.5
+    root_gain_per_s: lim.GainOrZero = 0.5
 
     @model_validator(mode="after")
     def _r1_below_r2(self) -> FlockingSection:
@@ -134,13 +140,13 @@ class TrajectorySection(_Model):
     """
 
     kind: Literal["line", "circle", "waypoints", "track"] = "line"
-    length_m: PositiveFloat | None = None
-    speed_mps: PositiveFloat = DEFAULT_SPEED_MPS
-    heading_deg: float = 0.0
+    length_m: lim.PathLength | None = None
+    speed_mps: lim.Speed = DEFAULT_SPEED_MPS
+    heading_deg: lim.Angle = 0.0
     start_m: Vec2 = (0.0, 0.0)
-    laps: PositiveFloat = 1.0
+    laps: lim.Laps = 1.0
     turn: Literal["left", "right"] = "left"
-    waypoints_m: list[Vec2] | None = None
+    waypoints_m: Annotated[list[Vec2], Field(max_length=lim.MAX_LIST)] | None = None
     file: str | None = None
 
     @model_validator(mode="after")
@@ -157,10 +163,10 @@ class TrajectorySection(_Model):
 class WindSection(_Model):
     """``[wind]``: mean wind plus an Ornstein-Uhlenbeck gust per UAV (see ``environment``)."""
 
-    mean_mps: NonNegFloat = 2.0
-    direction_deg: float = 45.0
-    gust_sigma_mps: NonNegFloat = 0.5
-    gust_tau_s: PositiveFloat = 2.0
+    mean_mps: lim.WindSpeed = 2.0
+    direction_deg: lim.Angle = 45.0
+    gust_sigma_mps: lim.WindSpeed = 0.5
+    gust_tau_s: lim.TimeConstant = 2.0
 
 
 class VehicleSection(_Model):
@@ -170,23 +176,23 @@ class VehicleSection(_Model):
     rotors, propulsive efficiency 0.7.
     """
 
-    tau_s: PositiveFloat = 0.5
-    a_max_mps2: PositiveFloat = 4.0
-    altitude_gain_per_s: PositiveFloat = 1.0
-    mass_kg: PositiveFloat = 3.6
-    rotor_area_m2: PositiveFloat = 0.34
-    drag_area_m2: PositiveFloat = 0.1
-    air_density_kgpm3: PositiveFloat = 1.225
-    efficiency: Annotated[float, Field(gt=0.0, le=1.0)] = 0.7
+    tau_s: lim.TimeConstant = 0.5
+    a_max_mps2: lim.Accel = 4.0
+    altitude_gain_per_s: lim.Gain = 1.0
+    mass_kg: lim.Mass = 3.6
+    rotor_area_m2: lim.RotorArea = 0.34
+    drag_area_m2: lim.Area = 0.1
+    air_density_kgpm3: lim.AirDensity = 1.225
+    efficiency: lim.Efficiency = 0.7
 
 
 class TimingSection(_Model):
     """``[timing]``: the periods of Sec. IV-B (T0 control, T1 threat messages, T21/T22 leader)."""
 
-    T0_s: PositiveFloat = DEFAULT_T0_S
-    T1_s: PositiveFloat = DEFAULT_T1_S
-    T21_s: PositiveFloat = DEFAULT_T21_S
-    T22_s: PositiveFloat = DEFAULT_T22_S
+    T0_s: lim.ControlPeriod = DEFAULT_T0_S
+    T1_s: lim.Period = DEFAULT_T1_S
+    T21_s: lim.Period = DEFAULT_T21_S
+    T22_s: lim.Period = DEFAULT_T22_S
 
     @model_validator(mode="after")
     def _t21_le_t22(self) -> TimingSection:
@@ -204,10 +210,10 @@ class GnssSection(_Model):
     (about 2.5 m CEP), 5 Hz.
     """
 
-    bias_sigma_m: NonNegFloat = 1.5
-    bias_tau_s: PositiveFloat = 60.0
-    noise_sigma_m: NonNegFloat = 0.5
-    update_s: PositiveFloat = 0.2
+    bias_sigma_m: lim.MetresOrZero = 1.5
+    bias_tau_s: lim.TimeConstant = 60.0
+    noise_sigma_m: lim.MetresOrZero = 0.5
+    update_s: lim.Period = 0.2
 
 
 class RssSection(_Model):
@@ -219,11 +225,11 @@ class RssSection(_Model):
     q = 2.0 and 2 dB shadowing. ``ewma_weight`` is the alpha of eq. (13).
     """
 
-    A_2g4_dbm: float = -20.0
-    A_5g_dbm: float = -26.4
-    q: PositiveFloat = 2.0
-    shadowing_sigma_db: NonNegFloat = 2.0
-    ewma_weight: Annotated[float, Field(gt=0.0, le=1.0)] = 0.3
+    A_2g4_dbm: lim.Dbm = -20.0
+    A_5g_dbm: lim.Dbm = -26.4
+    q: lim.PathLossExponent = 2.0
+    shadowing_sigma_db: lim.DbSpread = 2.0
+    ewma_weight: lim.Fraction = 0.3
 
 
 class SensingSection(_Model):
@@ -239,8 +245,8 @@ class SensingSection(_Model):
     mode: Literal["realistic", "ideal"] = "realistic"
     gnss: GnssSection = GnssSection()
     rss: RssSection = RssSection()
-    rss_fusion_m: PositiveFloat | None = None
-    leader_timeout_s: PositiveFloat = 15.0
+    rss_fusion_m: lim.Metres | None = None
+    leader_timeout_s: lim.Duration = 15.0
 
 
 class ProtocolSection(_Model):
@@ -255,12 +261,12 @@ class ProtocolSection(_Model):
     Sizes are the UDP payloads of the wire format (``docs/wire-format.md``).
     """
 
-    omega_threshold_radps: PositiveFloat = 0.0524  # a standard-rate turn, 3 deg/s
-    speed_threshold_mps: PositiveFloat = 1.0
-    beacon_s: NonNegFloat = 1.0
-    status_bytes: Annotated[int, Field(ge=1)] = 57
-    location_bytes: Annotated[int, Field(ge=1)] = 55
-    ping_bytes: Annotated[int, Field(ge=1)] = 64
+    omega_threshold_radps: lim.TurnRate = 0.0524  # a standard-rate turn, 3 deg/s
+    speed_threshold_mps: lim.Speed = 1.0
+    beacon_s: lim.PeriodOrZero = 1.0
+    status_bytes: lim.Payload = 57
+    location_bytes: lim.Payload = 55
+    ping_bytes: lim.Payload = 64
 
 
 class ChannelSection(_Model):
@@ -269,40 +275,47 @@ class ChannelSection(_Model):
     See ``docs/network.md`` for each one's meaning and source.
     """
 
-    noise_floor_dbm: float = -95.0
-    cs_threshold_dbm: float = -82.0
-    rate_2g4_mbps: PositiveFloat = 6.0
-    rate_5g_mbps: PositiveFloat = 6.0
-    sinr_50_db: float = 5.0
-    sinr_slope_db: PositiveFloat = 1.0
-    slot_us: PositiveFloat = 9.0
-    difs_us: PositiveFloat = 34.0
-    cw_min: Annotated[int, Field(ge=1)] = 15
-    retry_limit: Annotated[int, Field(ge=0)] = 7
-    queue_packets: Annotated[int, Field(ge=1)] = 50
+    noise_floor_dbm: lim.Dbm = -95.0
+    cs_threshold_dbm: lim.Dbm = -82.0
+    rate_2g4_mbps: lim.Rate = 6.0
+    rate_5g_mbps: lim.Rate = 6.0
+    sinr_50_db: lim.Db = 5.0
+    sinr_slope_db: lim.DbSlope = 1.0
+    slot_us: lim.Microseconds = 9.0
+    difs_us: lim.Microseconds = 34.0
+    cw_min: lim.Window = 15
+    retry_limit: lim.Retries = 7
+    queue_packets: lim.QueueLength = 50
     cluster_channels: list[int] | None = None
     backbone_channel: int = 1
-    hello_s: PositiveFloat = 2.0
-    tc_s: PositiveFloat = 5.0
-    neighbor_hold_s: PositiveFloat = 6.0
-    hello_bytes: Annotated[int, Field(ge=1)] = 48
-    tc_bytes: Annotated[int, Field(ge=1)] = 64
+    hello_s: lim.RoutingPeriod = 2.0
+    tc_s: lim.RoutingPeriod = 5.0
+    neighbor_hold_s: lim.Period = 6.0
+    hello_bytes: lim.Payload = 48
+    tc_bytes: lim.Payload = 64
     # added with the channel backend (docs/network.md gives each one's source)
-    basic_rate_mbps: PositiveFloat = 6.0  # broadcasts and ACKs (802.11a/g mandatory rate)
-    sifs_us: PositiveFloat = 16.0  # 802.11a SIFS (802.11g: 10 us + 6 us signal extension)
-    preamble_us: PositiveFloat = 20.0  # OFDM PLCP preamble (16 us) + SIGNAL symbol (4 us)
-    symbol_us: PositiveFloat = 4.0  # OFDM symbol (3.2 us + 0.8 us guard interval)
-    mac_overhead_bytes: Annotated[int, Field(ge=0)] = 36  # MAC header 24 + FCS 4 + LLC/SNAP 8
-    ip_udp_overhead_bytes: Annotated[int, Field(ge=0)] = 28  # IPv4 20 + UDP 8
-    ack_bytes: Annotated[int, Field(ge=1)] = 14  # 802.11 ACK frame
-    cw_max: Annotated[int, Field(ge=1)] = 1023  # 802.11a/g aCWmax
-    interference_floor_dbm: float = -95.0  # weaker interferers are ignored (= noise floor)
-    interference_margin_db: NonNegFloat = 10.0  # ... and those this far below what could hurt
-    topology_hold_s: PositiveFloat = 15.0  # OLSR TOP_HOLD_TIME = 3 x TC_INTERVAL
+    basic_rate_mbps: lim.Rate = 6.0  # broadcasts and ACKs (802.11a/g mandatory rate)
+    sifs_us: lim.Microseconds = 16.0  # 802.11a SIFS (802.11g: 10 us + 6 us signal extension)
+    preamble_us: lim.Microseconds = 20.0  # OFDM PLCP preamble (16 us) + SIGNAL symbol (4 us)
+    symbol_us: lim.Microseconds = 4.0  # OFDM symbol (3.2 us + 0.8 us guard interval)
+    mac_overhead_bytes: lim.Overhead = 36  # MAC header 24 + FCS 4 + LLC/SNAP 8
+    ip_udp_overhead_bytes: lim.Overhead = 28  # IPv4 20 + UDP 8
+    ack_bytes: lim.Payload = 14  # 802.11 ACK frame
+    cw_max: lim.Window = 1023  # 802.11a/g aCWmax
+    interference_floor_dbm: lim.Dbm = -95.0  # weaker interferers are ignored (= noise floor)
+    interference_margin_db: lim.DbSpread = 10.0  # ... and those this far below what could hurt
+    topology_hold_s: lim.Period = 15.0  # OLSR TOP_HOLD_TIME = 3 x TC_INTERVAL
     # frames that join idle interfaces in the same slot go out together, without backoff
     synchronous_starts: bool = True
     # same-slot collisions of a period's first frames from the period's timeline (cliques)
     burst_timeline: bool = True
+
+    @model_validator(mode="after")
+    def _channels_exist(self) -> ChannelSection:
+        lim.check_channels(self.backbone_channel, self.cluster_channels)
+        if self.cw_min > self.cw_max:
+            raise ValueError(f"cw_min ({self.cw_min}) must not exceed cw_max ({self.cw_max})")
+        return self
 
 
 class NetworkSection(_Model):
@@ -314,7 +327,7 @@ class NetworkSection(_Model):
     """
 
     backend: str = "channel"
-    send_jitter_s: NonNegFloat = 0.002
+    send_jitter_s: lim.PeriodOrZero = 0.002
     channel: ChannelSection = ChannelSection()
 
 
@@ -333,10 +346,10 @@ class PingAllSection(_Model):
 
     enabled: bool = True
     pattern: Literal["round-robin", "all-pairs"] = "round-robin"
-    peers: Annotated[int, Field(ge=1)] | None = None
-    interval_s: PositiveFloat = 1.0
-    timeout_s: PositiveFloat = 1.0
-    start_s: NonNegFloat = 10.0
+    peers: lim.UavCount | None = None
+    interval_s: lim.Period = 1.0
+    timeout_s: lim.Period = 1.0
+    start_s: lim.DurationOrZero = 10.0
 
     @model_validator(mode="after")
     def _peers_with_all_pairs(self) -> PingAllSection:
@@ -355,11 +368,11 @@ class MetricsSection(_Model):
     ``connectivity_interval_s`` for swarms of up to ``connectivity_max_uavs``.
     """
 
-    interval_s: PositiveFloat = 1.0
-    record_interval_s: PositiveFloat = 1.0
-    warmup_s: NonNegFloat = 10.0
-    connectivity_interval_s: PositiveFloat = 5.0
-    connectivity_max_uavs: Annotated[int, Field(ge=0)] = 500
+    interval_s: lim.Period = 1.0
+    record_interval_s: lim.Period = 1.0
+    warmup_s: lim.DurationOrZero = 10.0
+    connectivity_interval_s: lim.Period = 5.0
+    connectivity_max_uavs: Annotated[int, Field(ge=0, le=lim.MAX_CONNECTIVITY_UAVS)] = 500
 
 
 class Scenario(_Model):
@@ -386,6 +399,12 @@ class Scenario(_Model):
                 raise ValueError(f"timing.{key} must be at least T0_s ({T0})")
         if self.metrics.interval_s < T0 - 1e-12:
             raise ValueError(f"metrics.interval_s must be at least timing.T0_s ({T0})")
+        tr = self.trajectory
+        if tr.kind != "track" and tr.speed_mps > self.flocking.v_max_mps:
+            raise ValueError(
+                f"flocking.v_max_mps: {self.flocking.v_max_mps} is below the root's path speed "
+                f"(trajectory.speed_mps = {tr.speed_mps}); the swarm could not keep up"
+            )
         return self
 
 
@@ -442,6 +461,9 @@ def read_raw(spec: str) -> tuple[dict[str, Any], Path | None]:
     return _parse_toml(text, str(path)), path.resolve().parent
 
 
+_FIELD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+
+
 def validate(raw: dict[str, Any], source: str = "scenario") -> Scenario:
     """Validate a raw table into a :class:`Scenario`, or raise a one-line :class:`InputError`."""
     try:
@@ -454,7 +476,10 @@ def validate(raw: dict[str, Any], source: str = "scenario") -> Scenario:
             msg = "unknown key"
         elif err["type"] == "missing":
             msg = "required key is missing"
-        raise InputError(loc or source, msg) from None
+        head, sep, rest = msg.partition(": ")
+        if sep and _FIELD.fullmatch(head):  # a section's check naming its field first
+            loc, msg = (f"{loc}.{head}" if loc else head), rest
+        raise InputError(loc or source, " ".join(msg.split())) from None
 
 
 def load(spec: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:

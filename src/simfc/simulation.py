@@ -29,6 +29,8 @@ from simfc import metrics as m
 from simfc import trajectory as traj
 from simfc.comms import Comms
 from simfc.controllers.base import FlockingParams
+from simfc.errors import InputError
+from simfc.limits import check_memory
 from simfc.neighbors import NeighborList, pair_offsets
 from simfc.recorder import Recorder, RecorderView
 from simfc.rng import stream
@@ -66,8 +68,10 @@ def build_world(scenario: Scenario) -> World:
     """Check and assemble everything a run needs (raises :class:`InputError` on bad input)."""
     controllers.spec(scenario.flocking.controller)  # unknown names fail here, early
     network.check(scenario.network.backend)
-    h = build_hierarchy(scenario.swarm)
     tr = traj.build(scenario.trajectory)
+    check_track_speed(scenario, tr)
+    check_memory(scenario)  # before the hierarchy: a swarm too big for memory fails here
+    h = build_hierarchy(scenario.swarm)
     duration = root_duration_s(scenario)
     alt = layer_altitudes(scenario.swarm, h.depth)
     return World(
@@ -81,6 +85,21 @@ def build_world(scenario: Scenario) -> World:
         duration_s=duration,
         steps=max(1, math.ceil(duration / scenario.timing.T0_s - 1e-9)),
     )
+
+
+def check_track_speed(scenario: Scenario, tr: traj.Trajectory) -> None:
+    """A recorded track's mean speed must not exceed ``v_max`` (the schema checks the other
+    kinds' ``speed_mps``): the swarm could not keep up with its root."""
+    if scenario.trajectory.kind != "track" or tr.duration_s <= 0:
+        return
+    mean = tr.length_m / tr.duration_s
+    v_max = scenario.flocking.v_max_mps
+    if mean > v_max:
+        raise InputError(
+            "flocking.v_max_mps",
+            f"{v_max} is below the recorded track's mean speed ({mean:.3g} m/s); "
+            "the swarm could not keep up",
+        )
 
 
 def initial_state(world: World) -> SwarmState:

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simfc.errors import InputError
+from simfc.limits import MAX_COORD_M, MAX_DURATION_S, MAX_SPEED_MPS
 from simfc.scenario import TrajectorySection
 
 FloatArray = NDArray[np.float64]
@@ -167,18 +168,33 @@ def read_track_csv(path: str | Path) -> FloatArray:
     """
     field = "trajectory.file"
     try:
-        with open(path, newline="") as fh:
+        with open(path, newline="", encoding="utf-8") as fh:
             rows = list(csv.DictReader(fh))
     except OSError as exc:
         raise InputError(field, f"cannot read {path} ({exc.strerror})") from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        reason = " ".join(str(exc).split())
+        raise InputError(field, f"{path} is not a UTF-8 CSV text file ({reason})") from None
     if not rows or not {"t", "x", "y"} <= set(rows[0]):
         raise InputError(field, f"{path} needs a header with columns t,x,y")
     try:
         data = np.array([[float(r["t"]), float(r["x"]), float(r["y"])] for r in rows])
     except (TypeError, ValueError):
         raise InputError(field, f"{path} has a row that is not three numbers") from None
-    if len(data) < 2 or np.any(np.diff(data[:, 0]) <= 0) or not np.all(np.isfinite(data)):
+    if not np.all(np.isfinite(data)):
+        raise InputError(field, f"{path} has a value that is not a finite number")
+    if len(data) < 2 or np.any(np.diff(data[:, 0]) <= 0):
         raise InputError(field, f"{path} needs at least two rows with increasing times")
+    if np.any(np.abs(data[:, 1:]) > MAX_COORD_M):
+        raise InputError(field, f"{path} has a position beyond +-{MAX_COORD_M:g} m")
+    if data[-1, 0] - data[0, 0] > MAX_DURATION_S:
+        raise InputError(field, f"{path} lasts more than {MAX_DURATION_S:g} s")
+    step = np.hypot(np.diff(data[:, 1]), np.diff(data[:, 2]))
+    fastest = float(np.max(step / np.diff(data[:, 0])))
+    if fastest > MAX_SPEED_MPS:
+        raise InputError(
+            field, f"{path} moves at {fastest:.3g} m/s somewhere, above {MAX_SPEED_MPS:g} m/s"
+        )
     return data
 
 
