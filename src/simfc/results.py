@@ -3,8 +3,9 @@
 A run is written into a temporary folder beside the destination and renamed into place at the
 end, so a failed or interrupted run leaves no half-written folder; in an existing run folder
 each file is replaced by an atomic rename once all of the new ones are complete, and nothing
-else is touched (the folder itself was checked first: :mod:`simfc.outdir`). ``metrics.json`` is written with sorted keys and
-NaN as ``null``, so the same scenario and seed give byte-identical files.
+else is touched (the folder itself was checked first: :mod:`simfc.outdir`). ``metrics.json``
+is written with sorted keys and NaN as ``null``, so the same scenario and seed give
+byte-identical files.
 """
 
 from __future__ import annotations
