@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from simfc.errors import InputError, add_overrides
+from simfc.errors import InputError, add_overrides, positive_int
 
 EXIT_INPUT = 2
 
@@ -69,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
         "compare-backends", help="run a scenario on two network backends and compare them"
     )
     cb.add_argument("scenario", help="a built-in scenario name or a TOML file")
-    cb.add_argument("--seeds", type=int, default=3)
+    cb.add_argument("--seeds", type=positive_int, default=3)
     cb.add_argument("--backends", default="channel,ns3", help="two backends (default channel,ns3)")
     add_overrides(cb, "override a key in every run (repeatable)")
     cb.add_argument("--out", type=Path, default=None, help="also write DIR/compare.json")
@@ -179,6 +179,10 @@ def cmd_compare_backends(args: argparse.Namespace) -> int:
     pair = [b.strip() for b in args.backends.split(",") if b.strip()]
     if len(pair) != 2:
         raise InputError("--backends", f"expected two backends, got {args.backends!r}")
+    if args.out is not None:
+        from simfc.outdir import check_folder
+
+        check_folder(args.out)  # before the runs, not after
     result = compare_backends(args.scenario, args.seeds, (pair[0], pair[1]), args.overrides)
     print_comparison(result)
     if args.out is not None:

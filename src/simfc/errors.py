@@ -47,6 +47,17 @@ def positive_number(text: str) -> float:
     return x
 
 
+def non_negative_number(text: str) -> float:
+    """An argparse ``type``: a finite number >= 0."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (x >= 0 and math.isfinite(x)):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return x
+
+
 def add_overrides(parser: argparse.ArgumentParser, help: str) -> None:
     """The repeatable ``--set KEY=VALUE`` scenario override (into ``args.overrides``)."""
     parser.add_argument(

@@ -105,12 +105,13 @@ def check_channels(backbone: int, cluster: list[int] | None) -> None:
 
 
 def _num(lo: float | None = None, hi: float | None = None, *, open_lo: bool = False) -> Any:
-    kw: dict[str, float] = {}
-    if lo is not None:
-        kw["gt" if open_lo else "ge"] = lo
-    if hi is not None:
-        kw["le"] = hi
-    return Field(allow_inf_nan=False, **kw)
+    """A finite float's ``Field``, ``[lo, hi]`` (``(lo, hi]`` with ``open_lo``)."""
+    return Field(
+        allow_inf_nan=False,
+        gt=lo if open_lo else None,
+        ge=None if open_lo else lo,
+        le=hi,
+    )
 
 
 Finite = Annotated[float, _num()]
@@ -181,15 +182,15 @@ def swarm_size(section: SwarmSection) -> int:
 
 # Bytes per UAV held through a run, whatever its length: the swarm state, the knowledge
 # arrays (leader state, neighbour reports and RSS per neighbour), the neighbour list and the
-# network backend's queues and tables. Measured peak resident memory of the line scenario at
-# 2,000 and 20,000 UAVs (docs/model.md, "Input limits"), rounded up.
-BYTES_PER_UAV = 40_000
+# network backend's queues and tables. Measured (peak resident memory of a 2 s line flight,
+# docs/model.md "Input limits"): 4 KB per UAV at 10,000 UAVs, 7 KB at 50,000; taken 3 x.
+BYTES_PER_UAV = 20_000
 # Bytes per UAV per recorded sample: positions and velocities kept (48), the trajectory
 # columns made of them at the end (7 x 8 + an object pointer), the Arrow table and the
 # Parquet writer's buffers (about as much again).
 BYTES_PER_RECORD = 280
 BYTES_PER_METRIC_SAMPLE = 16  # the follower-leader distance of each pair, and the order
-BASE_BYTES = 300_000_000  # the interpreter, numpy, scipy, pyarrow
+BASE_BYTES = 200_000_000  # the interpreter, numpy, scipy, pyarrow (115 MiB measured)
 
 
 def memory_estimate_bytes(scenario: Scenario, n_uavs: int | None = None) -> int:

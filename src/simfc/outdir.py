@@ -142,5 +142,24 @@ def _check_lengths(full: Path, field: str, name_max: int, path_max: int) -> None
         raise InputError(field, f"the path {str(full)[:40]!r}... is too long for the file system")
 
 
+def check_folder(out: Path | str, field: str = "--out") -> Path:
+    """A folder a command adds one file to (``simfc metrics --out``): it may exist and hold
+    anything, but must be a folder (or creatable as one) that this process can write.
+
+    Raises:
+        InputError: one line naming ``field`` and the reason.
+    """
+    out = Path(out)
+    full = Path(os.path.abspath(out))
+    _check_lengths(full, field, DEFAULT_NAME_MAX, DEFAULT_PATH_MAX)
+    if full.exists() and not full.is_dir():
+        raise InputError(field, f"{out} is an existing file, not a folder; give a folder")
+    top = _nearest_existing(full)
+    if not top.is_dir():
+        raise InputError(field, f"{top} is a file, not a folder, so {out} cannot be made")
+    _probe(top, field, out)
+    return out
+
+
 def _is_own(entry: str, own: Sequence[str]) -> bool:
     return any(fnmatch.fnmatchcase(entry, pattern) for pattern in own)

@@ -57,12 +57,16 @@ def add_sweep_command(subparsers: Any) -> argparse.ArgumentParser:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run ``simfc sweep``; raises :class:`InputError` on bad input (the CLI exits 2)."""
-    from simfc.experiments.executors import make_executor
-    from simfc.experiments.sweep import expand, load_sweep, run_many
+    from simfc.experiments.executors import check_executor_args, make_executor
+    from simfc.experiments.sweep import SWEEP_FILES, expand, load_sweep, run_many
+    from simfc.outdir import check_out_dir
 
+    check_executor_args(args.workers, args.dask)
     spec = load_sweep(args.sweep)
     items = expand(spec)  # every check before anything runs or is written
-    out = args.out or Path("runs") / f"sweep-{spec.name or args.sweep.stem}"
+    out = args.out or Path("runs") / f"sweep-{spec.name or _stem(args.sweep)}"
+    base = Path(spec.base)
+    check_out_dir(out, SWEEP_FILES, [args.sweep, base if base.is_file() else None])
     executor = make_executor(args.workers, args.dask)  # an unreachable scheduler fails here
     try:
         table = run_many(
@@ -88,6 +92,19 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             if err is not None:
                 print(f"  failed {key}: {err}", file=sys.stderr)
     return EXIT_FAILED if failed or lost else 0
+
+
+def _stem(path: Path) -> str:
+    """The sweep file's name as a folder name (``runs/sweep-NAME``)."""
+    from simfc.errors import InputError
+    from simfc.limits import check_name
+
+    try:
+        return check_name(path.stem)
+    except ValueError:
+        raise InputError(
+            "name", f'{path.name!r} cannot name the sweep folder; give name = "..." or --out'
+        ) from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:

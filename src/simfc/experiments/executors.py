@@ -188,7 +188,7 @@ class DaskExecutor:
             self._client = Client(  # type: ignore[no-untyped-call]
                 address, timeout=timeout_s, set_as_default=False
             )
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             reason = " ".join(str(exc).split()) or type(exc).__name__
             raise InputError(
                 "--dask", f"cannot reach the scheduler at {address} ({reason})"
@@ -226,17 +226,47 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+DASK_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+MAX_WORKERS = 4096
+
+
+def check_dask_address(address: str) -> str:
+    """``address`` if it reads ``SCHEME://HOST:PORT`` (a Dask scheduler), else
+    :class:`InputError` (no connection is tried here)."""
+    scheme, sep, rest = address.partition("://")
+    host, colon, port = rest.rpartition(":")
+    if not sep or scheme not in DASK_SCHEMES or not colon or not host.strip("[]"):
+        raise InputError(
+            "--dask", f"expected tcp://HOST:PORT (a Dask scheduler's address), got {address!r}"
+        )
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise InputError("--dask", f"{port!r} is not a port number (1-65535) in {address!r}")
+    return address
+
+
+def check_executor_args(workers: int | None = None, dask_address: str | None = None) -> None:
+    """Refuse bad ``--workers`` / ``--dask`` values, without starting or connecting anything.
+
+    Raises:
+        InputError: both given, a worker count outside 1..4096, or an address that is not one.
+    """
+    if dask_address is not None:
+        if workers is not None:
+            raise InputError("--dask", "give either --dask or --workers, not both")
+        check_dask_address(dask_address)
+        return
+    if workers is not None and not 1 <= workers <= MAX_WORKERS:
+        raise InputError("--workers", f"must be between 1 and {MAX_WORKERS} (got {workers})")
+
+
 def make_executor(workers: int | None = None, dask_address: str | None = None) -> Executor:
     """The executor for ``--workers N`` / ``--dask ADDRESS`` (the default: a local pool).
 
     Raises:
         InputError: both given, a worker count below 1, or an unreachable scheduler.
     """
+    check_executor_args(workers, dask_address)
     if dask_address is not None:
-        if workers is not None:
-            raise InputError("--dask", "give either --dask or --workers, not both")
         return DaskExecutor(dask_address)
     n = default_workers() if workers is None else workers
-    if n < 1:
-        raise InputError("--workers", f"must be at least 1 (got {n})")
     return SerialExecutor() if n == 1 else PoolExecutor(n)

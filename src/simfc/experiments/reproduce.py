@@ -22,11 +22,16 @@ import pyarrow.parquet as pq
 
 from simfc.errors import InputError
 from simfc.experiments import paper
+from simfc.experiments.executors import check_executor_args
 from simfc.experiments.ledger import LEDGER_NAME, Ledger
-from simfc.experiments.sweep import RunItem, run_many, scenario_key
+from simfc.experiments.sweep import SWEEP_FILES, RunItem, run_many, scenario_key
+from simfc.outdir import check_out_dir
 
 WHICH = ("table2", "table3", "table4", "figures", "all")
 BATCH_SIZE = 64
+MAX_SEEDS = 10_000
+# what a reproduction folder holds (an existing folder with anything else is refused)
+REPRODUCTION_FILES = (*SWEEP_FILES, "table*.csv", "table*.parquet", "REPORT.md", "runs", "figures")
 
 
 @dataclass
@@ -160,8 +165,10 @@ def reproduce(
 
     if which not in WHICH:
         raise InputError("reproduce", f"unknown part {which!r} (valid: {', '.join(WHICH)})")
-    if seeds < 1:
-        raise InputError("--seeds", "must be at least 1")
+    if not 1 <= seeds <= MAX_SEEDS:
+        raise InputError("--seeds", f"must be between 1 and {MAX_SEEDS} (got {seeds})")
+    check_executor_args(workers, dask_address)
+    check_out_dir(out, REPRODUCTION_FILES)
     ctrls = controllers or ["simfc", "apf-lf"]
     for name in ctrls:
         ctrl_registry.spec(name)

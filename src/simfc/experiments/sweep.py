@@ -45,14 +45,24 @@ import pyarrow.parquet as pq
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, model_validator
 
 from simfc import controllers, network
+from simfc import limits as lim
 from simfc import scenario as scn
 from simfc.errors import InputError
-from simfc.experiments.executors import Executor, Outcome, execute, execute_batch, make_executor
+from simfc.experiments.executors import (
+    Executor,
+    Outcome,
+    check_executor_args,
+    execute,
+    execute_batch,
+    make_executor,
+)
 from simfc.experiments.ledger import LEDGER_NAME, Ledger, LedgerRow
 from simfc.results import atomic_file
 from simfc.scenario import Scenario
 
 RESULTS_NAME = "results.parquet"
+# what a sweep folder holds: the ledger (and SQLite's journals), the table (and its temporary)
+SWEEP_FILES = (f"{LEDGER_NAME}", f"{LEDGER_NAME}-*", RESULTS_NAME, f".{RESULTS_NAME}.*.tmp")
 SCALAR_METRICS = ("NTAD", "NAAD", "D_L", "min_separation", "collisions")
 OPTIONAL_METRICS = ("ACM", "NLP")
 KEY_LENGTH = 16  # hex digits of the run key (64 bits)
@@ -67,9 +77,9 @@ class SweepSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    name: str | None = None
+    name: lim.Name | None = None
     base: str
-    seeds: list[int] | None = None
+    seeds: list[lim.Seed] | None = None
     set: dict[str, Any] = {}
     grid: dict[str, list[Any]] | None = None
     cases: list[dict[str, Any]] | None = None
@@ -101,6 +111,9 @@ class SweepSpec(BaseModel):
                 raise ValueError(f"grid.{_q(key)}: the list of values is empty")
         if self.cases is not None and not self.cases:
             raise ValueError("cases: the list is empty")
+        for where, value in _values(self):
+            if not _all_finite(value):
+                raise ValueError(f"{where}: {toml_value(value)} is not a finite number")
         seen: dict[str, str] = {}
         tables = [("set", self.set), *[("cases", c) for c in self.cases or []]]
         tables.append(("grid", dict(self.grid or {})))
@@ -120,6 +133,28 @@ class SweepSpec(BaseModel):
             keys.update(dict.fromkeys(case))
         keys.update(dict.fromkeys(self.grid or {}))
         return list(keys)
+
+
+def _values(spec: SweepSpec) -> Iterator[tuple[str, Any]]:
+    """Every value of the sweep file, with where it is (``grid."timing.T22_s"``)."""
+    for key, v in spec.set.items():
+        yield f"set.{_q(key)}", v
+    for k, case in enumerate(spec.cases or []):
+        for key, v in case.items():
+            yield f"cases.{k}.{_q(key)}", v
+    for key, values in (spec.grid or {}).items():
+        for v in values:
+            yield f"grid.{_q(key)}", v
+
+
+def _all_finite(v: Any) -> bool:
+    if isinstance(v, float):
+        return math.isfinite(v)
+    if isinstance(v, list | tuple):
+        return all(_all_finite(x) for x in v)
+    if isinstance(v, dict):
+        return all(_all_finite(x) for x in v.values())
+    return True
 
 
 def _q(key: str) -> str:
@@ -277,6 +312,7 @@ def expand(spec: SweepSpec) -> list[RunItem]:
     items: list[RunItem] = []
     seen: set[str] = set()
     checked: set[tuple[str, str]] = set()
+    checked_memory: set[str] = set()
     for case in spec.cases or [{}]:
         for values in itertools.product(*grid.values()):
             params = {**case, **dict(zip(grid, values, strict=True))}
@@ -294,6 +330,11 @@ def expand(spec: SweepSpec) -> list[RunItem]:
                         controllers.spec(names[0])
                         network.check(names[1])
                         checked.add(names)
+                    size = (lim.swarm_size(sc.swarm), sc.scenario.duration_s, sc.metrics)
+                    size_key = repr(size) + sc.trajectory.model_dump_json()
+                    if size_key not in checked_memory:
+                        lim.check_memory(sc)
+                        checked_memory.add(size_key)
                 except InputError as exc:
                     raise InputError(
                         exc.field, f"{exc.reason} (in the run {_label(overrides, seed)})"
@@ -366,6 +407,8 @@ def run_many(
     Returns:
         The results table: one row per finished item, in the order of ``items``.
     """
+    if executor is None:
+        check_executor_args(workers, dask_address)  # before anything is written
     out = Path(out_dir)
     runs: dict[str, RunItem] = {}
     for x in items:

@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from simfc.errors import InputError, add_overrides, positive_number
+from simfc.errors import InputError, add_overrides, non_negative_number, positive_number
 from simfc.field.frames import DEFAULT_REF, Reference
 
 DEFAULT_RADIO = "udp://239.255.76.67:14650"
@@ -89,7 +89,10 @@ def add_field_commands(subparsers: Any) -> None:
         "--speed", type=positive_number, default=1.0, help="vehicle seconds per wall second"
     )
     s.add_argument(
-        "--ekf-settle", type=float, default=20.0, help="vehicle s before arming is accepted"
+        "--ekf-settle",
+        type=non_negative_number,
+        default=20.0,
+        help="vehicle s before arming is accepted",
     )
     s.add_argument("--dt", type=positive_number, default=0.05, help="physics step (vehicle s)")
     _common(s)
@@ -111,7 +114,9 @@ def add_field_commands(subparsers: Any) -> None:
         help="mission length (s of vehicle time; default: the scenario's duration)",
     )
     up.add_argument("--speed", type=positive_number, default=1.0, help="vehicle-sim speed-up")
-    up.add_argument("--ekf-settle", type=float, default=20.0, help="vehicle-sim: s before arming")
+    up.add_argument(
+        "--ekf-settle", type=non_negative_number, default=20.0, help="vehicle-sim: s before arming"
+    )
     up.add_argument(
         "--key-file", type=Path, help="swarm key (default: a fresh one in the run folder)"
     )
@@ -315,10 +320,12 @@ def _print_summary(out: Path) -> None:
 
 def cmd_metrics(args: argparse.Namespace) -> int:
     from simfc.field.flightlog import flight_metrics, read_flight
+    from simfc.outdir import check_folder
     from simfc.results import atomic_file, metrics_json
 
     if not args.flight_log.exists():
         raise InputError("FLIGHT_LOG", f"{args.flight_log} does not exist")
+    check_folder(args.out)
     metrics = flight_metrics(read_flight(args.flight_log))
     args.out.mkdir(parents=True, exist_ok=True)
     with atomic_file(args.out / "metrics.json") as tmp:

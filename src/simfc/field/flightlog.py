@@ -123,30 +123,50 @@ def read_agent_log(path: Path) -> AgentLog:
     phase: list[str] = []
     events: list[dict[str, Any]] = []
     counters: dict[str, Any] = {}
-    with open(path, encoding="utf-8") as fh:
-        for line in fh:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            lines = list(fh)
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = getattr(exc, "strerror", None) or " ".join(str(exc).split())
+        raise InputError(str(path), f"cannot be read as an agent log ({reason})") from None
+    for number, line in enumerate(lines, start=1):
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue
+        if not isinstance(rec, dict):
+            continue  # not a record of an agent log
+        kind = rec.get("type")
+        if kind == "sample":
+            age = rec.get("leader_age")
             try:
-                rec = json.loads(line)
-            except ValueError:
-                continue
-            kind = rec.get("type")
-            if kind == "sample":
-                age = rec.get("leader_age")
-                rows.append(
-                    [float(rec[k]) for k in SAMPLE_KEYS] + [math.nan if age is None else float(age)]
-                )
-                phase.append(str(rec.get("phase", "")))
-            elif kind == "event":
+                values = [float(rec[k]) for k in SAMPLE_KEYS]
+                values.append(math.nan if age is None else float(age))
+            except (KeyError, TypeError, ValueError):
+                raise InputError(
+                    str(path),
+                    f"line {number}: a sample needs numbers {', '.join(SAMPLE_KEYS)}",
+                ) from None
+            rows.append(values)
+            phase.append(str(rec.get("phase", "")))
+        elif kind == "event":
+            if isinstance(rec.get("event"), str) and _is_number(rec.get("t")):
                 events.append(rec)
-            elif kind == "counters":
-                counters = rec
-            elif kind == "meta":
-                meta = rec
+        elif kind == "counters":
+            counters = rec
+        elif kind == "meta":
+            meta = rec
     if not meta:
         raise InputError(str(path), "not a simfc agent log (no meta record)")
+    if not isinstance(meta.get("id"), str) or not isinstance(meta.get("scenario"), str):
+        raise InputError(str(path), "not a simfc agent log (no id or scenario in its meta record)")
     arr = np.asarray(rows, dtype=np.float64).reshape(-1, len(SAMPLE_KEYS) + 1)
     samples = {k: arr[:, c].copy() for c, k in enumerate((*SAMPLE_KEYS, "leader_age"))}
     return AgentLog(meta, samples, phase, events, counters)
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
 
 @dataclass
@@ -236,7 +256,10 @@ def merge(logs: list[AgentLog], sc: Scenario | None = None) -> Flight:
 def _toml(text: str) -> dict[str, Any]:
     import tomllib
 
-    return tomllib.loads(text)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("flight log", f"its scenario is not valid TOML ({exc})") from None
 
 
 def read_run(run_dir: Path) -> Flight:

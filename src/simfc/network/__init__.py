@@ -12,6 +12,7 @@ the backend has none; the batch then gets one instance per run).
 from __future__ import annotations
 
 import importlib
+import os
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -71,11 +72,44 @@ def names() -> list[str]:
 
 
 def check(name: str) -> None:
-    """Raise :class:`InputError` if ``name`` is not a registered backend."""
+    """Raise :class:`InputError` if ``name`` is not a registered backend, or is ``ns3`` and
+    its bindings are installed where their loader cannot find them."""
     if name not in _REGISTRY:
         raise InputError(
             "network.backend", f"unknown backend {name!r} (valid: {', '.join(names())})"
         )
+    if name == "ns3":
+        problem = ns3_install_problem()
+        if problem is not None:
+            raise InputError("network.backend", problem)
+
+
+def ns3_install_problem() -> str | None:
+    """Why the installed ``ns3`` wheel cannot load ns-3, or None (not installed is not this).
+
+    The wheel's loader drops every ns-3 library whose path contains the word "test" (its way
+    of skipping ns-3's test libraries), so bindings installed under, say, ``/tmp/test-env``
+    load no module at all and fail later with "'ns3' is not a known C++ enum".
+    """
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec("ns3")
+    except (ImportError, ValueError):
+        return None
+    if spec is None:
+        return None
+    places = list(spec.submodule_search_locations or [])
+    if spec.origin:
+        places.append(os.path.dirname(spec.origin))
+    for place in places:
+        if "test" in place:
+            return (
+                f"the ns3 bindings are installed in {place}, a path containing 'test', and "
+                "their loader skips every ns-3 library on such a path; install simfc[ns3] "
+                "in an environment whose path has no 'test' in it"
+            )
+    return None
 
 
 def get(name: str) -> Factory:

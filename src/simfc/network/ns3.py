@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from simfc.errors import InputError
+from simfc.limits import CHANNELS_2G4, CHANNELS_5G
 from simfc.network.base import (
     BoolArray,
     Deliveries,
@@ -77,12 +78,6 @@ WARMUP_TC = 3.0  # default warm-up: 3 TC intervals ...
 WARMUP_HELLO = 2.0  # ... plus 2 HELLO intervals
 
 ERP_OFDM_RATES = (6, 9, 12, 18, 24, 36, 48, 54)  # 802.11a/g data rates (Mbit/s)
-CHANNELS_2G4 = tuple(range(1, 14))
-CHANNELS_5G = (
-    *range(36, 65, 4),
-    *range(100, 145, 4),
-    *range(149, 166, 4),
-)
 F_REF_5G_HZ = 5.2e9  # the 5 GHz band's reference frequency (RssSection: A_5g at 5.2 GHz)
 C_MPS = 299_792_458.0
 
@@ -102,6 +97,11 @@ def _import_bindings() -> tuple[Any, Any]:
     """
     if importlib.util.find_spec("ns3") is None or importlib.util.find_spec("cppyy") is None:
         raise ModuleNotFoundError("No module named 'ns3'", name="ns3")
+    from simfc.network import ns3_install_problem
+
+    problem = ns3_install_problem()
+    if problem is not None:
+        raise InputError("network.backend", problem)
     spec = importlib.util.find_spec("ns3")
     where = os.path.dirname(spec.origin) if spec and spec.origin else os.getcwd()
     cwd = os.getcwd()
