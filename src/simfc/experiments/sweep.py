@@ -9,12 +9,12 @@ A sweep file is TOML::
     "scenario.duration_s" = 60
 
     [grid]                              # dotted scenario keys, each a list of values
-    "timing.T22_s" = [1, 3, 5, 8]
+    "timing.T22_s" = [3, 5, 8]
     "flocking.controller" = ["simfc", "boids"]
 
     [[cases]]                           # optional: values that vary together (zipped)
     "timing.T21_s" = 1
-    "timing.T22_s" = 3
+    "metrics.interval_s" = 2
 
 The runs are the Cartesian product cases x grid x seeds (Mesa's ``batch_run``). Every key is
 checked against the scenario schema and every run's scenario is validated before anything
