@@ -80,13 +80,31 @@ def test_show_prints_toml_that_validates(name: str, simfc_cli: Any) -> None:
     assert sc.validate(tomllib.loads(p.stdout)) == sc.load(name)
 
 
-def test_run_replaces_an_existing_folder(tmp_path: Path) -> None:
+def test_a_rerun_replaces_the_run_files_in_place(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    f = _tiny_file(tmp_path)
+    assert cli.main(["run", str(f), "--out", str(out), "--quiet"]) == 0
+    inode = out.stat().st_ino
+    (out / "metrics.json").write_text("stale")
+    assert cli.main(["run", str(f), "--out", str(out), "--quiet"]) == 0
+    assert out.stat().st_ino == inode  # the folder itself was not renamed
+    assert json.loads((out / "metrics.json").read_text())["n_uavs"] == 3  # the stale file went
+    assert sorted(p.name for p in out.iterdir()) == sorted(results.RUN_FILES)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "tiny.toml"]  # no temp folder
+
+
+def test_a_folder_with_other_content_is_refused_untouched(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "run"
     out.mkdir()
     (out / "stale.txt").write_text("old")
-    assert cli.main(["run", str(_tiny_file(tmp_path)), "--out", str(out), "--quiet"]) == 0
-    assert not (out / "stale.txt").exists() and (out / "metrics.json").is_file()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "tiny.toml"]  # no temp folder
+    assert cli.main(["run", str(_tiny_file(tmp_path)), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out" in err[0] and "stale.txt" in err[0]
+    assert sorted(p.name for p in out.iterdir()) == ["stale.txt"]
+    assert (out / "stale.txt").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "tiny.toml"]
 
 
 def test_a_failed_write_leaves_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -141,7 +141,7 @@ length_m = 1000.0
         ("nonsense = 1\n" + LINE_TOML, "nonsense", "unknown key"),
         (LINE_TOML + "[flocking]\nr1_m = 70.0\nr2_m = 70.0\n", "flocking", "r1_m"),
         (LINE_TOML + "[flocking]\nr1_m = 80.0\n", "flocking", "r1_m"),
-        (LINE_TOML + "[timing]\nT0_s = -0.1\n", "timing.T0_s", "greater than 0"),
+        (LINE_TOML + "[timing]\nT0_s = -0.1\n", "timing.T0_s", "greater than or equal to 0.001"),
         (LINE_TOML + "[timing]\nT1_s = -1\n", "timing.T1_s", "greater than 0"),
         (LINE_TOML + "[metrics]\ninterval_s = 0\n", "metrics.interval_s", "greater than 0"),
         ('[swarm]\nuav = []\n[trajectory]\nkind = "line"\nlength_m = 10.0\n', "swarm", "empty"),

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from simfc.errors import InputError
 
-RUN_FILES = ("metrics.json", "scenario.toml", "trajectory.parquet")
+RUN_FILES = ("metrics.json", "scenario.toml", "trajectory.parquet")  # = results.RUN_FILES
 TMP_EXTRA = 16  # characters a temporary sibling adds to a name: ".NAME.XXXXXXXX.tmp"
 DEFAULT_NAME_MAX = 255
 DEFAULT_PATH_MAX = 4096

@@ -28,6 +28,7 @@ from simfc.scenario import dump_toml
 from simfc.simulation import RunResult
 
 TRAJECTORY_COLUMNS = ("t", "id", "x", "y", "z", "vx", "vy", "vz")
+RUN_FILES = ("metrics.json", "scenario.toml", "trajectory.parquet")  # what a run folder holds
 
 
 def _finite(obj: Any) -> Any:
