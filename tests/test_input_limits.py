@@ -455,3 +455,19 @@ def test_the_sweep_example_of_the_module_docstring_runs_as_written() -> None:
 def test_metrics_json_holds_no_nan() -> None:
     text = results.metrics_json({"a": math.nan, "b": [1.0, math.inf], "c": {"d": 2.0}})
     assert json.loads(text) == {"a": None, "b": [1.0, None], "c": {"d": 2.0}}
+
+
+def test_a_root_path_longer_than_a_day_is_refused(
+    here: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["run", "s.toml", "--out", "o", "--set", "trajectory.speed_mps=1e-300"]
+    argv += ["--set", "scenario.duration_s=nan"]
+    refused(argv, "scenario.duration_s", here, capsys)
+    (here / "s.toml").write_text(TINY.replace("duration_s = 2.0\n", ""))
+    line = refused(
+        ["run", "s.toml", "--out", "o", "--set", "trajectory.speed_mps=1e-300"],
+        "trajectory",
+        here,
+        capsys,
+    )
+    assert "1e+301 s" in line  # 30 m at 1e-300 m/s

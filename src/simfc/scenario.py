@@ -400,12 +400,30 @@ class Scenario(_Model):
         if self.metrics.interval_s < T0 - 1e-12:
             raise ValueError(f"metrics.interval_s must be at least timing.T0_s ({T0})")
         tr = self.trajectory
+        path_s = _path_duration_s(tr)
+        if self.scenario.duration_s is None and path_s > lim.MAX_DURATION_S:
+            raise ValueError(
+                f"trajectory: the root's path takes {path_s:.3g} s, more than "
+                f"{lim.MAX_DURATION_S:g} s (set scenario.duration_s, or a shorter path)"
+            )
         if tr.kind != "track" and tr.speed_mps > self.flocking.v_max_mps:
             raise ValueError(
                 f"flocking.v_max_mps: {self.flocking.v_max_mps} is below the root's path speed "
                 f"(trajectory.speed_mps = {tr.speed_mps}); the swarm could not keep up"
             )
         return self
+
+
+def _path_duration_s(tr: TrajectorySection) -> float:
+    """How long the root's path takes (0 for a recorded track: its file is checked on
+    reading)."""
+    if tr.kind in ("line", "circle"):
+        laps = tr.laps if tr.kind == "circle" else 1.0
+        return (tr.length_m or 0.0) * laps / tr.speed_mps
+    if tr.kind == "waypoints" and tr.waypoints_m:
+        legs = zip(tr.waypoints_m[:-1], tr.waypoints_m[1:], strict=True)
+        return sum(math.dist(a, b) for a, b in legs) / tr.speed_mps
+    return 0.0
 
 
 # --------------------------------------------------------------------------- loading
