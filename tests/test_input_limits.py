@@ -470,4 +470,4 @@ def test_a_root_path_longer_than_a_day_is_refused(
         here,
         capsys,
     )
-    assert "1e+301 s" in line  # 30 m at 1e-300 m/s
+    assert "3e+301 s" in line  # 30 m at 1e-300 m/s
