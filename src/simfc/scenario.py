@@ -399,6 +399,13 @@ class Scenario(_Model):
                 raise ValueError(f"timing.{key} must be at least T0_s ({T0})")
         if self.metrics.interval_s < T0 - 1e-12:
             raise ValueError(f"metrics.interval_s must be at least timing.T0_s ({T0})")
+        for key in ("hello_s", "tc_s"):
+            every = getattr(self.network.channel, key)
+            if every * lim.MAX_ROUTING_PER_PERIOD < T0 - 1e-12:
+                raise ValueError(
+                    f"network.channel.{key}: {every} s is more than "
+                    f"{lim.MAX_ROUTING_PER_PERIOD} packets per node per period T0 ({T0} s)"
+                )
         tr = self.trajectory
         path_s = _path_duration_s(tr)
         if self.scenario.duration_s is None and path_s > lim.MAX_DURATION_S:
