@@ -97,10 +97,10 @@ def check_channels(backbone: int, cluster: list[int] | None) -> None:
         raise ValueError(
             "cluster_channels: the list is empty (leave it out for the default channels)"
         )
-    for c in cluster:
+    for k, c in enumerate(cluster):
         if c not in CHANNELS_5G:
             raise ValueError(
-                f"cluster_channels: {c} is not a 20 MHz 5 GHz channel (36-64, 100-144, "
+                f"cluster_channels.{k}: {c} is not a 20 MHz 5 GHz channel (36-64, 100-144, "
                 "149-165, in steps of 4)"
             )
 

@@ -486,7 +486,7 @@ def read_raw(spec: str) -> tuple[dict[str, Any], Path | None]:
     return _parse_toml(text, str(path)), path.resolve().parent
 
 
-_FIELD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+_FIELD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z0-9_]+)*")
 
 
 def validate(raw: dict[str, Any], source: str = "scenario") -> Scenario:

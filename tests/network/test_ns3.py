@@ -226,8 +226,8 @@ def test_parameters_put_the_mean_rss_at_one_metre_on_A(ns3mod: Any) -> None:
     ],
 )
 def test_parameters_refuse_what_ns3_cannot_do(ns3mod: Any, override: str, field: str) -> None:
-    s = sc.load("line", [override])
     with pytest.raises(InputError) as err:
+        s = sc.load("line", [override])  # the schema refuses a channel that does not exist
         ns3mod.ns3_parameters(s.network.channel, s.sensing.rss, 1)
     assert err.value.field == field
 
