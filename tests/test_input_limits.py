@@ -471,3 +471,22 @@ def test_a_root_path_longer_than_a_day_is_refused(
         capsys,
     )
     assert "3e+301 s" in line  # 30 m at 1e-300 m/s
+
+
+def test_a_plotted_run_folder_can_be_rerun_and_keeps_its_figures(here: Path) -> None:
+    assert cli.main(["run", "s.toml", "--out", "o", "--quiet"]) == 0
+    (here / "o" / "snapshots.png").write_bytes(b"png")
+    (here / "o" / "animation.gif").write_bytes(b"gif")
+    assert cli.main(["run", "s.toml", "--out", "o", "--quiet"]) == 0
+    assert (here / "o" / "snapshots.png").read_bytes() == b"png"  # not deleted, not renamed
+    assert sorted(p.name for p in (here / "o").iterdir()) == sorted(
+        [*results.RUN_FILES, "animation.gif", "snapshots.png"]
+    )
+
+
+def test_swarm_up_into_a_users_folder_is_refused(
+    here: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (here / "mine").mkdir()
+    (here / "mine" / "notes.txt").write_text("x")
+    refused(["swarm", "up", "prototype", "--out", "mine", "--quiet"], "--out", here, capsys)

@@ -104,14 +104,14 @@ def _progress_runner(quiet: bool) -> tuple[Callable[[float, float], None] | None
 
 def cmd_run(args: argparse.Namespace) -> int:
     from simfc import report, scenario
-    from simfc.outdir import RUN_FILES, check_out_dir
+    from simfc.outdir import RUN_FOLDER, check_out_dir
     from simfc.results import write_run
     from simfc.simulation import build_world, simulate
 
     sc = scenario.load(args.scenario, args.overrides)
     build_world(sc)  # every input check before anything runs or is written
     out = args.out or Path("runs") / f"{sc.scenario.name}-seed{sc.scenario.seed}"
-    check_out_dir(out, RUN_FILES, scenario_inputs(args.scenario, sc))
+    check_out_dir(out, RUN_FOLDER, scenario_inputs(args.scenario, sc))
     progress, bar = _progress_runner(args.quiet)
     try:
         result = simulate(sc, progress)

@@ -6,8 +6,9 @@ Every command that writes a folder (``simfc run --out``, ``sweep``, ``reproduce`
 - empty or ``.``, or the current folder or one of its parents;
 - an existing file, or a path through a file (``plainfile/sub``), or a symbolic link;
 - the input file, or a folder that holds an input file;
-- an existing folder with content that is not the command's own (a run folder holds only
-  ``metrics.json``, ``trajectory.parquet`` and ``scenario.toml``);
+- an existing folder with content that is not the command's own (a run folder holds
+  ``metrics.json``, ``trajectory.parquet`` and ``scenario.toml``, and what ``simfc plot`` and
+  ``simfc animate`` add to it);
 - somewhere this process cannot create a folder (read-only, ``/proc``, no permission);
 - a name too long for the file system (with the temporary folder's extra characters).
 
@@ -28,6 +29,9 @@ from pathlib import Path
 from simfc.errors import InputError
 
 RUN_FILES = ("metrics.json", "scenario.toml", "trajectory.parquet")  # = results.RUN_FILES
+# what simfc itself puts in a run folder: the run, then `simfc plot` and `simfc animate`
+PLOT_FILES = ("snapshots.png", "distances.png", "animation.gif")
+RUN_FOLDER = (*RUN_FILES, *PLOT_FILES, ".*.tmp")
 TMP_EXTRA = 16  # characters a temporary sibling adds to a name: ".NAME.XXXXXXXX.tmp"
 DEFAULT_NAME_MAX = 255
 DEFAULT_PATH_MAX = 4096
@@ -64,7 +68,7 @@ def _probe(folder: Path, field: str, shown: Path) -> None:
 
 def check_out_dir(
     out: Path | str,
-    own: Sequence[str] = RUN_FILES,
+    own: Sequence[str] = RUN_FOLDER,
     inputs: Iterable[Path | str | None] = (),
     field: str = "--out",
 ) -> Path:

@@ -269,12 +269,17 @@ def cmd_swarm(args: argparse.Namespace) -> int:
         from simfc.field.wire import load_key
 
         load_key(args.key_file)
+    out = args.out or Path("runs") / f"field-{sc.scenario.name}"
+    from simfc.outdir import check_out_dir
+
+    spec = Path(args.scenario)
+    check_out_dir(out, swarm_up.RUN_FOLDER_FILES, [spec if spec.is_file() else None])
     cfg = swarm_up.SwarmConfig(
         scenario=sc,
         vehicles=args.vehicles,
         mavlink_host=host,
         mavlink_port=port,
-        out=args.out or Path("runs") / f"field-{sc.scenario.name}",
+        out=out,
         ref=ref,
         radio=args.radio,
         radio_host=r_host,

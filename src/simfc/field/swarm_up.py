@@ -43,6 +43,12 @@ from simfc.simulation import build_world
 LAND_GRACE_S = 60.0
 PORT_STEP = 10
 PID_FILE = "swarm.pid"
+# what a field run folder holds (simfc.outdir refuses an existing folder with anything else)
+RUN_FOLDER_FILES = (
+    *("log", "status", "proc", "flight.parquet", "events.jsonl", "metrics.json"),
+    *("scenario.toml", "swarm.key", "peers.json", PID_FILE, "agents.json"),
+    *("snapshots.png", "distances.png", "animation.gif", ".*.tmp"),
+)
 
 
 @dataclass(frozen=True)
