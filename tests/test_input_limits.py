@@ -490,3 +490,9 @@ def test_swarm_up_into_a_users_folder_is_refused(
     (here / "mine").mkdir()
     (here / "mine" / "notes.txt").write_text("x")
     refused(["swarm", "up", "prototype", "--out", "mine", "--quiet"], "--out", here, capsys)
+
+
+def test_a_message_with_a_newline_still_is_one_line(
+    here: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    refused(["run", "no\nsuch\nscenario", "--out", "o"], "scenario", here, capsys)

@@ -208,7 +208,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         handler = COMMANDS.get(args.command) or FIELD_COMMANDS.get(args.command) or args.func
         return int(handler(args))
     except InputError as exc:
-        print(f"simfc: error: {exc}", file=sys.stderr)
+        one_line = " ".join(part.strip() for part in str(exc).splitlines() if part.strip())
+        print(f"simfc: error: {one_line}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print("simfc: interrupted", file=sys.stderr)
