@@ -496,3 +496,19 @@ def test_a_message_with_a_newline_still_is_one_line(
     here: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     refused(["run", "no\nsuch\nscenario", "--out", "o"], "scenario", here, capsys)
+
+
+@pytest.mark.parametrize(
+    ("table", "seconds"),
+    [
+        ({"kind": "line", "length_m": 100.0, "speed_mps": 4.0}, 25.0),
+        ({"kind": "circle", "length_m": 100.0, "speed_mps": 5.0, "laps": 3.0}, 60.0),
+        ({"kind": "waypoints", "waypoints_m": [[0, 0], [30, 40], [30, 0]], "speed_mps": 5.0}, 18.0),
+    ],
+)
+def test_path_duration_is_length_over_speed(table: dict[str, Any], seconds: float) -> None:
+    from simfc.trajectory import build
+
+    section = sc.TrajectorySection(**table)
+    assert limits.path_duration_s(section) == pytest.approx(seconds)
+    assert build(section).duration_s == pytest.approx(seconds)  # what the run will fly

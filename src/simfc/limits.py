@@ -14,6 +14,7 @@ more than this machine has available.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from typing import TYPE_CHECKING, Annotated, Any
@@ -23,7 +24,7 @@ from pydantic import AfterValidator, Field
 from simfc.errors import InputError
 
 if TYPE_CHECKING:
-    from simfc.scenario import Scenario, SwarmSection
+    from simfc.scenario import Scenario, SwarmSection, TrajectorySection
 
 # --------------------------------------------------------------------------- the limits
 
@@ -177,6 +178,18 @@ def swarm_size(section: SwarmSection) -> int:
     if section.size is not None:
         return section.size
     return len(section.uav or ())
+
+
+def path_duration_s(tr: TrajectorySection) -> float:
+    """How long the root's path takes (0 for a recorded track: its file is checked when it is
+    read, :func:`simfc.trajectory.read_track_csv`)."""
+    if tr.kind in ("line", "circle"):
+        laps = tr.laps if tr.kind == "circle" else 1.0
+        return (tr.length_m or 0.0) * laps / tr.speed_mps
+    if tr.kind == "waypoints" and tr.waypoints_m:
+        legs = zip(tr.waypoints_m[:-1], tr.waypoints_m[1:], strict=True)
+        return sum(math.dist(a, b) for a, b in legs) / tr.speed_mps
+    return 0.0
 
 
 # --------------------------------------------------------------------------- memory

@@ -407,7 +407,7 @@ class Scenario(_Model):
                     f"{lim.MAX_ROUTING_PER_PERIOD} packets per node per period T0 ({T0} s)"
                 )
         tr = self.trajectory
-        path_s = _path_duration_s(tr)
+        path_s = lim.path_duration_s(tr)
         if self.scenario.duration_s is None and path_s > lim.MAX_DURATION_S:
             raise ValueError(
                 f"trajectory: the root's path takes {path_s:.3g} s, more than "
@@ -419,18 +419,6 @@ class Scenario(_Model):
                 f"(trajectory.speed_mps = {tr.speed_mps}); the swarm could not keep up"
             )
         return self
-
-
-def _path_duration_s(tr: TrajectorySection) -> float:
-    """How long the root's path takes (0 for a recorded track: its file is checked on
-    reading)."""
-    if tr.kind in ("line", "circle"):
-        laps = tr.laps if tr.kind == "circle" else 1.0
-        return (tr.length_m or 0.0) * laps / tr.speed_mps
-    if tr.kind == "waypoints" and tr.waypoints_m:
-        legs = zip(tr.waypoints_m[:-1], tr.waypoints_m[1:], strict=True)
-        return sum(math.dist(a, b) for a, b in legs) / tr.speed_mps
-    return 0.0
 
 
 # --------------------------------------------------------------------------- loading
