@@ -512,3 +512,18 @@ def test_path_duration_is_length_over_speed(table: dict[str, Any], seconds: floa
     section = sc.TrajectorySection(**table)
     assert limits.path_duration_s(section) == pytest.approx(seconds)
     assert build(section).duration_s == pytest.approx(seconds)  # what the run will fly
+
+
+@pytest.mark.parametrize(
+    ("head", "field"),
+    [
+        pytest.param("seeds = 1000000000000\n", "seeds", id="seed-count-1e12"),
+        pytest.param("seeds = 1000\n", "grid", id="runs-over-a-million"),
+    ],
+)
+def test_a_sweep_too_big_to_expand_is_refused(
+    here: Path, head: str, field: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    grid = '[grid]\n"wind.mean_mps" = [' + ", ".join(str(k / 100) for k in range(1001)) + "]\n"
+    (here / "sw.toml").write_text(head + 'base = "s.toml"\n' + grid)
+    refused(["sweep", "sw.toml", "--out", "sw", "--workers", "1"], field, here, capsys)

@@ -66,6 +66,7 @@ SWEEP_FILES = (f"{LEDGER_NAME}", f"{LEDGER_NAME}-*", RESULTS_NAME, f".{RESULTS_N
 SCALAR_METRICS = ("NTAD", "NAAD", "D_L", "min_separation", "collisions")
 OPTIONAL_METRICS = ("ACM", "NLP")
 KEY_LENGTH = 16  # hex digits of the run key (64 bits)
+MAX_RUNS = 1_000_000  # runs of one sweep (cases x grid x seeds): the ledger's and the table's
 
 
 class SweepSpec(BaseModel):
@@ -88,8 +89,8 @@ class SweepSpec(BaseModel):
     @classmethod
     def _seed_count(cls, v: Any) -> Any:
         if isinstance(v, int) and not isinstance(v, bool):
-            if v < 1:
-                raise ValueError(f"a seed count must be at least 1 (got {v})")
+            if not 1 <= v <= MAX_RUNS:
+                raise ValueError(f"a seed count must be between 1 and {MAX_RUNS} (got {v})")
             return list(range(1, v + 1))
         return v
 
@@ -114,6 +115,11 @@ class SweepSpec(BaseModel):
         for where, value in _values(self):
             if not _all_finite(value):
                 raise ValueError(f"{where}: {toml_value(value)} is not a finite number")
+        runs = max(1, len(self.cases or [])) * len(self.seeds or [0])
+        for values in (self.grid or {}).values():
+            runs *= len(values)
+        if runs > MAX_RUNS:
+            raise ValueError(f"grid: {runs} runs, more than the {MAX_RUNS} a sweep may hold")
         seen: dict[str, str] = {}
         tables = [("set", self.set), *[("cases", c) for c in self.cases or []]]
         tables.append(("grid", dict(self.grid or {})))
