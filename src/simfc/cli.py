@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from simfc.errors import InputError, add_overrides
+from simfc.errors import InputError, add_overrides, positive_int
 
 EXIT_INPUT = 2
 
@@ -72,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
         "compare-backends", help="run a scenario on two network backends and compare them"
     )
     cb.add_argument("scenario", help="a built-in scenario name or a TOML file")
-    cb.add_argument("--seeds", type=int, default=3)
+    cb.add_argument("--seeds", type=positive_int, default=3)
     cb.add_argument("--backends", default="channel,ns3", help="two backends (default channel,ns3)")
     add_overrides(cb, "override a key in every run (repeatable)")
     cb.add_argument("--out", type=Path, default=None, help="also write DIR/compare.json")
@@ -136,12 +136,14 @@ def _progress_runner(quiet: bool) -> tuple[Callable[[float, float], None] | None
 
 def cmd_run(args: argparse.Namespace) -> int:
     from simfc import report, scenario
+    from simfc.outdir import RUN_FOLDER, check_out_dir
     from simfc.results import write_run
     from simfc.simulation import build_world, simulate
 
     sc = scenario.load(args.scenario, args.overrides)
     build_world(sc)  # every input check before anything runs or is written
     out = args.out or Path("runs") / f"{sc.scenario.name}-seed{sc.scenario.seed}"
+    check_out_dir(out, RUN_FOLDER, scenario_inputs(args.scenario, sc))
     progress, bar = _progress_runner(args.quiet)
     try:
         result = simulate(sc, progress)
@@ -152,6 +154,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.quiet:
         report.print_run(result.metrics, out)
     return 0
+
+
+def scenario_inputs(spec: str, sc: Any) -> list[Path]:
+    """The files a run reads: the scenario file (unless a built-in) and a recorded track."""
+    files = [Path(spec)] if Path(spec).is_file() else []
+    if sc.trajectory.kind == "track" and sc.trajectory.file:
+        files.append(Path(sc.trajectory.file))
+    return files
 
 
 def cmd_scenarios(_: argparse.Namespace) -> int:
@@ -201,6 +211,10 @@ def cmd_compare_backends(args: argparse.Namespace) -> int:
     pair = [b.strip() for b in args.backends.split(",") if b.strip()]
     if len(pair) != 2:
         raise InputError("--backends", f"expected two backends, got {args.backends!r}")
+    if args.out is not None:
+        from simfc.outdir import check_folder
+
+        check_folder(args.out)  # before the runs, not after
     result = compare_backends(args.scenario, args.seeds, (pair[0], pair[1]), args.overrides)
     print_comparison(result)
     if args.out is not None:
@@ -226,7 +240,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         handler = COMMANDS.get(args.command) or FIELD_COMMANDS.get(args.command) or args.func
         return int(handler(args))
     except InputError as exc:
-        print(f"simfc: error: {exc}", file=sys.stderr)
+        one_line = " ".join(part.strip() for part in str(exc).splitlines() if part.strip())
+        print(f"simfc: error: {one_line}", file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print("simfc: interrupted", file=sys.stderr)
