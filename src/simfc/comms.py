@@ -183,6 +183,7 @@ class Comms:
         self.offered = {int(k): np.zeros(R, dtype=np.int64) for k in MsgKind}
         self.delivered = {int(k): np.zeros(R, dtype=np.int64) for k in MsgKind}
         self.delays: dict[int, list[tuple[IntArray, FloatArray]]] = {int(k): [] for k in MsgKind}
+        self.status_log: list[tuple[float, IntArray]] = []  # (tick, senders): broadcasts.parquet
 
     def _count(self, table: dict[int, IntArray], kind: int, uav: IntArray) -> None:
         if len(uav):
@@ -401,6 +402,7 @@ class Comms:
                     )
                 )
                 self._count(self.logical, int(MsgKind.STATUS), np.flatnonzero(status))
+                self.status_log.append((t, np.flatnonzero(status & self.is_leader)))
             sel = loc[self.threat_i]
             if np.any(sel):
                 si, sj = self.threat_i[sel], self.threat_j[sel]
@@ -460,6 +462,7 @@ class Comms:
                     )
                 )
                 self._count(self.logical, int(MsgKind.STATUS), senders)
+                self.status_log.append((t, senders))
         if self.ping is not None:
             parts.extend(self._pings(t, pay))
         tx = Transmissions.concat(parts)
@@ -528,6 +531,21 @@ class Comms:
         return out
 
     # ------------------------------------------------------------------ results
+
+    def leader_age(self, t: float) -> FloatArray:
+        """``(n,)`` age at ``t`` of the leader state each follower holds (s; 0 with ideal
+        sensing, NaN for the roots)."""
+        age = np.zeros(self.n) if self.ideal else t - self.kn.leader_stamp
+        return np.where(self.has_leader, age, np.nan)
+
+    def broadcasts(self, r: int) -> tuple[FloatArray, IntArray]:
+        """Run ``r``'s status broadcasts: tick times and senders (local indices)."""
+        a, b = int(self.off[r]), int(self.off[r + 1])
+        t = [np.full(int(np.sum((u >= a) & (u < b))), tick) for tick, u in self.status_log]
+        u = [x[(x >= a) & (x < b)] - a for _, x in self.status_log]
+        if not t:
+            return np.zeros(0), np.zeros(0, dtype=np.int64)
+        return np.concatenate(t), np.concatenate(u).astype(np.int64)
 
     def summary(self, r: int, duration_s: float) -> dict[str, Any]:
         """Run ``r``'s network metrics: NLP, ACM, delivery ratios, delays, routing."""

@@ -3,7 +3,8 @@
 Every control period it checks each follower-leader distance against ``[r1, r2]`` and the
 neighbour pairs against r1 (collisions); every metric interval it samples the follower-leader
 distances (eq. (14)), the order parameter and the connectivity; every record interval it keeps
-positions and velocities for ``trajectory.parquet``. The minimum separation is exact whenever
+positions and velocities for ``trajectory.parquet`` (and, when the run loop gives them, each
+follower's leader age for ``leader_age.parquet``). The minimum separation is exact whenever
 it falls below the neighbour list's cutoff (every closer pair is in the list); otherwise it is
 the smallest nearest-neighbour distance over the recorded samples.
 """
@@ -67,6 +68,7 @@ class Recorder:
         self.t_rec: list[float] = []
         self.pos_rec: list[FloatArray] = []
         self.vel_rec: list[FloatArray] = []
+        self.age_rec: list[FloatArray] = []
         self.order: list[FloatArray] = []
         self.components: list[list[int]] = [[] for _ in hierarchies]
         self.algebraic: list[list[float]] = [[] for _ in hierarchies]
@@ -78,12 +80,18 @@ class Recorder:
         return norm_rows(d)
 
     def observe(
-        self, step: int, state: SwarmState, pair_i: IntArray, pair_j: IntArray, pair_d: FloatArray
+        self,
+        step: int,
+        state: SwarmState,
+        pair_i: IntArray,
+        pair_j: IntArray,
+        pair_d: FloatArray,
+        leader_age: FloatArray | None = None,
     ) -> None:
         """Record the state after ``step`` control periods (``step = 0`` is the start).
 
         ``pair_i, pair_j, pair_d``: the neighbour list's pairs (i < j, one run each) and their
-        distances.
+        distances. ``leader_age``: ``(n,)`` each follower's leader age (s), kept with the samples.
         """
         d = self.lf_distances(state.pos)
         np.minimum(self.d_min, d, out=self.d_min)
@@ -110,6 +118,8 @@ class Recorder:
             self.t_rec.append(state.t)
             self.pos_rec.append(state.pos.copy())
             self.vel_rec.append(state.vel.copy())
+            if leader_age is not None:
+                self.age_rec.append(leader_age.copy())
 
     def replica(self, r: int) -> RecorderView:
         """Run ``r``'s samples, with its own (local) UAV indices."""
@@ -136,6 +146,7 @@ class Recorder:
             t_rec=self.t_rec,
             pos_rec=[p[a:b] for p in self.pos_rec],
             vel_rec=[v[a:b] for v in self.vel_rec],
+            age_rec=[x[a:b] for x in self.age_rec],
             order=[float(o[r]) for o in self.order],
             components=self.components[r],
             algebraic=self.algebraic[r],
@@ -163,6 +174,7 @@ class RecorderView:
     t_rec: list[float]
     pos_rec: list[FloatArray]
     vel_rec: list[FloatArray]
+    age_rec: list[FloatArray]
     order: list[float]
     components: list[int]
     algebraic: list[float]
@@ -194,4 +206,17 @@ class RecorderView:
             "vx": vel[:, 0],
             "vy": vel[:, 1],
             "vz": vel[:, 2],
+        }
+
+    def leader_age_columns(self) -> dict[str, NDArray[np.generic]] | None:
+        """Columns of ``leader_age.parquet`` (``t, id, leader_age``, followers only), or None
+        when the ages were not recorded."""
+        if len(self.age_rec) != len(self.t_rec) or not self.t_rec:
+            return None
+        f = np.flatnonzero(self.h.parent >= 0)
+        k = len(self.t_rec)
+        return {
+            "t": np.repeat(np.asarray(self.t_rec), len(f)),
+            "id": np.tile(np.asarray(self.h.ids, dtype=object)[f], k),
+            "leader_age": np.concatenate([x[f] for x in self.age_rec]),
         }

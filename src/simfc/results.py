@@ -1,5 +1,10 @@
 """Run output: ``metrics.json``, ``trajectory.parquet`` and the resolved ``scenario.toml``.
 
+Two optional files serve the replay (``simfc view``, ``docs/viewer.md``) and change nothing in
+the three above: ``broadcasts.parquet`` (``t, id``: every leader status broadcast, the control
+tick that sent it and the leader) and ``leader_age.parquet`` (``t, id, leader_age``: at every
+recorded sample, the age of the leader state each follower holds, s). Readers must not need them.
+
 A run is written into a temporary folder beside the destination and renamed into place at the
 end, so a failed or interrupted run leaves no half-written folder; an existing destination is
 replaced only once the new one is complete. ``metrics.json`` is written with sorted keys and
@@ -26,6 +31,8 @@ from simfc.scenario import dump_toml
 from simfc.simulation import RunResult
 
 TRAJECTORY_COLUMNS = ("t", "id", "x", "y", "z", "vx", "vy", "vz")
+BROADCAST_COLUMNS = ("t", "id")
+LEADER_AGE_COLUMNS = ("t", "id", "leader_age")
 
 
 def _finite(obj: Any) -> Any:
@@ -43,11 +50,18 @@ def metrics_json(metrics: dict[str, Any]) -> str:
     return json.dumps(_finite(metrics), indent=2, sort_keys=True, allow_nan=False) + "\n"
 
 
-def trajectory_table(columns: dict[str, np.ndarray]) -> pa.Table:
-    """The trajectory columns as an Arrow table with the documented schema."""
-    arrays = {name: pa.array(columns[name]) for name in TRAJECTORY_COLUMNS if name != "id"}
-    arrays["id"] = pa.array(columns["id"].tolist(), type=pa.string()).dictionary_encode()
-    return pa.table({name: arrays[name] for name in TRAJECTORY_COLUMNS})
+def trajectory_table(
+    columns: dict[str, np.ndarray], names: tuple[str, ...] = TRAJECTORY_COLUMNS
+) -> pa.Table:
+    """The trajectory columns (or ``names`` of another run table) as an Arrow table with the
+    documented schema: ``id`` dictionary-encoded, every other column float64."""
+    arrays = {
+        name: pa.array(np.asarray(columns[name], dtype=np.float64))
+        for name in names
+        if name != "id"
+    }
+    arrays["id"] = pa.array(list(columns["id"]), type=pa.string()).dictionary_encode()
+    return pa.table({name: arrays[name] for name in names})
 
 
 @contextmanager
@@ -87,9 +101,16 @@ def atomic_file(path: Path) -> Iterator[Path]:
 
 
 def write_run(out: Path, result: RunResult) -> Path:
-    """Write a run's three files into ``out`` atomically; returns ``out``."""
+    """Write a run's three files (and the optional replay files) into ``out`` atomically;
+    returns ``out``."""
     with atomic_dir(out) as tmp:
         (tmp / "metrics.json").write_text(metrics_json(result.metrics))
         pq.write_table(trajectory_table(result.trajectory), tmp / "trajectory.parquet")
+        if result.broadcasts is not None:
+            table = trajectory_table(result.broadcasts, BROADCAST_COLUMNS)
+            pq.write_table(table, tmp / "broadcasts.parquet")
+        if result.leader_age is not None:
+            table = trajectory_table(result.leader_age, LEADER_AGE_COLUMNS)
+            pq.write_table(table, tmp / "leader_age.parquet")
         (tmp / "scenario.toml").write_text(dump_toml(result.scenario))
     return Path(out)

@@ -110,11 +110,15 @@ def initial_state(world: World) -> SwarmState:
 
 @dataclass
 class RunResult:
-    """A finished run: its metrics (``metrics.json``) and recorded trajectory columns."""
+    """A finished run: its metrics (``metrics.json``) and recorded trajectory columns; for the
+    replay, each follower's leader age at the recorded samples (``t, id, leader_age``) and every
+    status broadcast (``t, id``: the tick that sent it, the leader)."""
 
     scenario: Scenario
     metrics: dict[str, Any]
     trajectory: dict[str, NDArray[np.generic]] = field(repr=False)
+    leader_age: dict[str, NDArray[np.generic]] | None = field(default=None, repr=False)
+    broadcasts: dict[str, NDArray[np.generic]] | None = field(default=None, repr=False)
 
 
 def root_command(world: World, state: SwarmState, t: float) -> FloatArray:
@@ -243,7 +247,7 @@ def simulate_batch(
     comms = Comms([w.scenario for w in worlds], hs, spec, state)
     # pairs closer than the cutoff: exactly the same set whenever the list was built
     near = _near_pairs(state, nl)
-    rec.observe(0, state, near[0], near[1], near[3])
+    rec.observe(0, state, near[0], near[1], near[3], comms.leader_age(0.0))
     report_every = max(1, steps // 100)
     prev_cmd = state.vel.copy()
     try:
@@ -285,7 +289,7 @@ def simulate_batch(
             # neighbour list, recorder
             nl = nl.update(state.pos, state.pos[root_of])
             near = _near_pairs(state, nl)
-            rec.observe(k + 1, state, near[0], near[1], near[3])
+            rec.observe(k + 1, state, near[0], near[1], near[3], comms.leader_age(state.t))
             if progress is not None and (k + 1) % report_every == 0:
                 progress(state.t, steps * T0)
         comms.settle()
@@ -305,8 +309,18 @@ def simulate_batch(
         view = rec.replica(r)
         metrics = summarize(w, sr, view, nl)
         metrics.update(comms.summary(r, state.t))
+        sent_t, sender = comms.broadcasts(r)
         results.append(
-            RunResult(scenario=w.scenario, metrics=metrics, trajectory=view.trajectory_columns())
+            RunResult(
+                scenario=w.scenario,
+                metrics=metrics,
+                trajectory=view.trajectory_columns(),
+                leader_age=view.leader_age_columns(),
+                broadcasts={
+                    "t": sent_t,
+                    "id": np.asarray(w.hierarchy.ids, dtype=object)[sender],
+                },
+            )
         )
     return results
 
