@@ -31,6 +31,8 @@ def test_run_writes_the_three_files_and_reruns_identically(tmp_path: Path, simfc
     assert p.returncode == 0, p.stderr
     assert "Traceback" not in p.stderr
     assert sorted(f.name for f in out.iterdir()) == [
+        "broadcasts.parquet",  # the two optional replay files (docs/viewer.md)
+        "leader_age.parquet",
         "metrics.json",
         "scenario.toml",
         "trajectory.parquet",

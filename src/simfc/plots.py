@@ -1,28 +1,37 @@
-"""Figures of one run: topology snapshots (paper Figs. 4 and 5), distances, an animated GIF.
+"""Figures of one flight: topology snapshots (paper Figs. 4 and 5), distances, an animated GIF.
 
-Every figure is drawn from a run folder written by ``simfc run`` (``metrics.json``,
-``trajectory.parquet``, ``scenario.toml``); the hierarchy is rebuilt from the resolved
-scenario. Figures are drawn on matplotlib :class:`~matplotlib.figure.Figure` objects with the
-Agg canvas, never through ``pyplot``, so nothing needs a display and no global state is touched;
-matplotlib (the ``plots`` extra) is imported only when a figure is drawn.
+Every figure is drawn from a simulation run folder (``simfc run``) or a field flight folder
+(``simfc swarm up``), read by :func:`simfc.replay.load_run`. Figures are drawn on matplotlib
+:class:`~matplotlib.figure.Figure` objects with the Agg canvas, never through ``pyplot``, so
+nothing needs a display and no global state is touched; matplotlib (the ``plots`` extra) is
+imported only when a figure is drawn.
 
-- :func:`snapshots_figure`: the swarm from above at four instants, UAVs coloured by layer (the
-  root a star), L-F links (each UAV to its leader) solid, backbone links (layer-1 pairs within
-  r2, the 2.4 GHz ad hoc network) dashed, the last seconds of each UAV's track and the root's
-  planned path;
-- :func:`distances_figure`: every follower-leader pair's distance over time against the shaded
-  band ``[r1, r2]`` of eq. (1), and each UAV's distance to its nearest neighbour against r1;
-- :func:`animate`: the top view as a GIF (matplotlib's ``PillowWriter``), the view following
-  the swarm.
+The figures are sized for a two-column paper (IEEE: 3.5 in a column, 7.16 in the page) with
+8 pt text at that size, and written as PNG (300 dpi), SVG and PDF:
 
-``simfc plot RUN_DIR`` and ``simfc animate RUN_DIR`` (:func:`add_plot_commands`) write them.
+- :func:`snapshots_figure`: the swarm from above at four instants, page width. Every panel has
+  the same extent (width and height in metres, the largest the instants need): the swarm flies
+  a kilometre or more, so one set of absolute limits would shrink it to a dot, and a common
+  scale is what makes the formations comparable; each panel is centred on the swarm and its
+  axes keep the absolute east/north coordinates. UAVs coloured by layer (the root a star), L-F
+  links (each UAV to its leader) solid, backbone links (layer-1 pairs within r2, the 2.4 GHz ad
+  hoc network) dashed, the last seconds of each UAV's track, the root's planned path; one legend
+  for all panels names every one of them.
+- :func:`distances_figure`: column width. Follower-leader distances against the band
+  ``[r1, r2]`` of eq. (1), and each UAV's distance to its nearest neighbour against r1, as the
+  mean and the min-max band over the UAVs of each layer (every pair's line only on request,
+  ``all_lines``).
+- :func:`animate`: the top view as a GIF at slide size (1280 x 720 px), the legend beside the
+  view, never over it; the view follows the swarm at a fixed scale.
+
+``simfc plot DIR`` and ``simfc animate DIR`` (:func:`add_plot_commands`) write them.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-from dataclasses import dataclass
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -31,8 +40,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from simfc.errors import InputError, positive_int
-from simfc.scenario import Scenario
-from simfc.swarm import Hierarchy
+from simfc.replay import RunData, load_run
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -40,25 +48,37 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 
+__all__ = ["RunData", "animate", "distances_figure", "load_run", "plot_run", "snapshots_figure"]
+
 # layer colours (layer 1 first), colour-blind-safe (Okabe-Ito); repeated past the last
 LAYER_COLORS = ("#D55E00", "#0072B2", "#009E73", "#CC79A7", "#E69F00", "#56B4E9")
-SNAPSHOT_SIZE_IN = (16.0, 4.8)
-DISTANCES_SIZE_IN = (10.0, 7.0)
-ANIMATION_SIZE_IN = (6.0, 6.0)
-DPI = 100
-ANIMATION_DPI = 80
+COLUMN_IN = 3.5  # one column of a two-column paper (IEEE)
+PAGE_IN = 7.16  # the page width
+SNAPSHOT_SIZE_IN = (PAGE_IN, 2.75)
+DISTANCES_SIZE_IN = (COLUMN_IN, 4.6)
+ANIMATION_SIZE_IN = (12.8, 7.2)  # 1280 x 720 px at ANIMATION_DPI: a 16:9 slide
+DPI = 300
+ANIMATION_DPI = 100
+FORMATS = ("png", "svg", "pdf")
 TRAIL_S = 10.0
-MAX_LABELS = 30  # UAV ids are written next to the dots for swarms up to this size
-MAX_LEGEND = 12  # distance curves get their own colour and legend entry up to this many
-PAIR_COLORS = (
-    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
-    "#e377c2", "#7f7f7f", "#bcbd22", "#17becf", "#393b79", "#637939",
-)  # fmt: skip
-RUN_FILES = ("metrics.json", "trajectory.parquet", "scenario.toml")
-
-
-def _cycle(i: int) -> str:
-    return PAIR_COLORS[i % len(PAIR_COLORS)]
+MAX_LABELS = 12  # UAV ids are written next to the dots for swarms up to this size
+BAND_ALPHA = 0.25
+ANNULUS_COLOR = "#009E73"
+COLLISION_COLOR = "#D55E00"
+PAPER_RC = {
+    "font.size": 8,
+    "axes.titlesize": 8,
+    "axes.labelsize": 8,
+    "xtick.labelsize": 7,
+    "ytick.labelsize": 7,
+    "legend.fontsize": 7,
+    "font.family": "DejaVu Sans",
+    "svg.fonttype": "none",  # SVG text stays text
+    "pdf.fonttype": 42,  # TrueType in the PDF, as journals ask
+    "axes.linewidth": 0.6,
+}
+SLIDE_RC = {**PAPER_RC, "font.size": 14, "axes.titlesize": 15, "axes.labelsize": 14,
+            "xtick.labelsize": 12, "ytick.labelsize": 12, "legend.fontsize": 13}  # fmt: skip
 
 
 def layer_color(layer: int) -> str:
@@ -66,61 +86,13 @@ def layer_color(layer: int) -> str:
     return LAYER_COLORS[(layer - 1) % len(LAYER_COLORS)]
 
 
-@dataclass(frozen=True)
-class RunData:
-    """One run, read back.
+@contextmanager
+def _style(rc: dict[str, Any]) -> Iterator[None]:
+    _require_matplotlib()
+    import matplotlib as mpl
 
-    Attributes:
-        scenario: the resolved scenario. hierarchy: its hierarchy.
-        t: sample times ``(K,)`` (s). pos, vel: ``(K, n, 3)`` (m, m/s), UAVs in hierarchy order.
-        metrics: the run's ``metrics.json``.
-    """
-
-    scenario: Scenario
-    hierarchy: Hierarchy
-    t: FloatArray
-    pos: FloatArray
-    vel: FloatArray
-    metrics: dict[str, Any]
-
-
-def load_run(run_dir: str | Path) -> RunData:
-    """Read a run folder written by ``simfc run``.
-
-    Raises:
-        InputError: the folder is missing a run file, or the files do not match.
-    """
-    import pyarrow.parquet as pq
-
-    from simfc import scenario as scn
-    from simfc.swarm import build_hierarchy
-
-    d = Path(run_dir)
-    missing = [f for f in RUN_FILES if not (d / f).is_file()]
-    if missing:
-        raise InputError(str(d), f"not a run folder (no {', '.join(missing)})")
-    sc = scn.load(str(d / "scenario.toml"))
-    h = build_hierarchy(sc.swarm)
-    try:
-        table = pq.read_table(d / "trajectory.parquet")
-        metrics = json.loads((d / "metrics.json").read_text())
-    except (OSError, ValueError) as exc:
-        raise InputError(str(d), f"cannot read the run ({exc})") from None
-    cols = {c: table.column(c) for c in ("t", "id", "x", "y", "z", "vx", "vy", "vz")}
-    ids = [str(x) for x in cols["id"].to_pylist()]
-    where = {uid: k for k, uid in enumerate(h.ids)}
-    unknown = sorted(set(ids) - set(where))
-    if unknown:
-        raise InputError(str(d), f"trajectory has UAVs not in the scenario ({unknown[0]}, ...)")
-    t_all = cols["t"].to_numpy().astype(np.float64)
-    t, k = np.unique(t_all, return_inverse=True)
-    idx = np.fromiter((where[u] for u in ids), dtype=np.int64, count=len(ids))
-    pos = np.full((len(t), h.n, 3), np.nan)
-    vel = np.full((len(t), h.n, 3), np.nan)
-    for c, name in enumerate(("x", "y", "z")):
-        pos[k, idx, c] = cols[name].to_numpy()
-        vel[k, idx, c] = cols["v" + name].to_numpy()
-    return RunData(scenario=sc, hierarchy=h, t=t, pos=pos, vel=vel, metrics=metrics)
+    with mpl.rc_context(rc):
+        yield
 
 
 def snapshot_indices(data: RunData, count: int = 4, times: list[float] | None = None) -> list[int]:
@@ -149,81 +121,123 @@ def _root_path(data: RunData) -> FloatArray:
     return tr.sample(ts).pos
 
 
-def _view(points: FloatArray, half: float | None = None) -> tuple[float, float, float, float]:
-    """Square limits round ``points`` ``(m, 2)``: ``half`` wide each side, or fitted."""
+def common_half_width(data: RunData, idx: list[int]) -> float:
+    """Half the side of the one square extent every snapshot shares (m): the largest half-span
+    of the swarm at the instants ``idx``, plus a margin for the trails."""
+    xy = data.pos[idx, :, :2]
+    span = np.nanmax(xy, axis=1) - np.nanmin(xy, axis=1)
+    return max(0.5 * float(np.nanmax(span)) * 1.15 + 5.0, 10.0)
+
+
+def view_limits(points: FloatArray, half: float) -> tuple[float, float, float, float]:
+    """The square ``(x0, x1, y0, y1)``, ``half`` each side of the centre of ``points``."""
     lo, hi = np.nanmin(points, axis=0), np.nanmax(points, axis=0)
     mid = 0.5 * (lo + hi)
-    if half is None:
-        half = max(0.5 * float(np.max(hi - lo)) * 1.15, 10.0)
     return mid[0] - half, mid[0] + half, mid[1] - half, mid[1] + half
 
 
+def _sizes(n: int, slide: bool) -> dict[str, float]:
+    """Marker sizes and line widths that keep a big swarm readable."""
+    crowd = min(1.0, (30.0 / max(n, 1)) ** 0.5)
+    scale = 2.2 if slide else 1.0
+    return {
+        "dot": scale * max(4.0, 16.0 * crowd),
+        "star": scale * max(30.0, 70.0 * crowd),
+        "lf": (1.4 if slide else 0.6) * max(0.5, crowd),
+        "bb": 2.2 if slide else 1.0,
+        "trail": (1.2 if slide else 0.5) * max(0.5, crowd),
+        "edge": 0.4 if n <= 30 else 0.2,
+    }
+
+
+def legend_handles(data: RunData, slide: bool = False) -> list[Any]:
+    """One handle per kind of mark in a top view: path, track, links, each layer, the root."""
+    from matplotlib.lines import Line2D
+
+    h = data.hierarchy
+    z = _sizes(h.n, slide)
+    dot = (z["dot"] ** 0.5) * 1.2
+    handles: list[Any] = [
+        Line2D([], [], ls=":", color="0.45", lw=z["bb"], label="root path (planned)"),
+        Line2D(
+            [], [], color="0.5", lw=z["trail"] * 2, alpha=0.6, label=f"track, last {TRAIL_S:.0f} s"
+        ),
+        Line2D([], [], color="0.25", lw=z["lf"] * 1.5, label="follower-leader link"),
+        Line2D([], [], color=layer_color(1), lw=z["bb"], ls="--", label="backbone link (< r2)"),
+    ]
+    for layer in range(1, h.depth + 1):
+        name = f"layer {layer}" + (" (backbone)" if layer == 1 else "")
+        handles.append(
+            Line2D([], [], ls="", marker="o", ms=dot, color=layer_color(layer),
+                   markeredgecolor="black", markeredgewidth=0.4, label=name)
+        )  # fmt: skip
+    handles.append(
+        Line2D([], [], ls="", marker="*", ms=dot * 1.7, color=layer_color(1),
+               markeredgecolor="black", markeredgewidth=0.4, label="root")
+    )  # fmt: skip
+    return handles
+
+
 def draw_topology(
-    ax: Axes, data: RunData, k: int, path: FloatArray | None = None, half: float | None = None
+    ax: Axes,
+    data: RunData,
+    k: int,
+    path: FloatArray | None = None,
+    half: float | None = None,
+    slide: bool = False,
 ) -> None:
-    """The top view of sample ``k`` on ``ax``: links, tracks, UAVs coloured by layer."""
+    """The top view of sample ``k`` on ``ax``: links, tracks, UAVs coloured by layer.
+
+    ``half``: half the side of the square view (m), centred on the swarm; default: fitted.
+    """
     from matplotlib.collections import LineCollection
 
     h = data.hierarchy
+    z = _sizes(h.n, slide)
     xy = data.pos[k, :, :2]
-    x0, x1, y0, y1 = _view(xy, half)
+    if half is None:
+        half = common_half_width(data, [k])
+    x0, x1, y0, y1 = view_limits(xy, half)
     if path is not None:
-        ax.plot(path[:, 0], path[:, 1], ls=":", color="0.55", lw=1.0, label="root path")
+        ax.plot(path[:, 0], path[:, 1], ls=":", color="0.45", lw=z["bb"], zorder=1)
     first = int(np.searchsorted(data.t, data.t[k] - TRAIL_S))
     trail = data.pos[first : k + 1, :, :2]
     if len(trail) > 1:
         segs = np.swapaxes(trail, 0, 1)
         colors = [layer_color(int(layer)) for layer in h.layer]
-        ax.add_collection(LineCollection(list(segs), colors=colors, linewidths=0.8, alpha=0.35))
+        ax.add_collection(
+            LineCollection(list(segs), colors=colors, linewidths=z["trail"], alpha=0.35, zorder=1)
+        )
     f, lead = h.pairs()
     if len(f):
         lf = np.stack([xy[f], xy[lead]], axis=1)
-        ax.add_collection(
-            LineCollection(list(lf), colors="0.25", linewidths=1.0, label="L-F link", zorder=2)
-        )
+        ax.add_collection(LineCollection(list(lf), colors="0.25", linewidths=z["lf"], zorder=2))
     bb = backbone_links(data, k)
     if len(bb):
         segs_bb = np.stack([xy[bb[:, 0]], xy[bb[:, 1]]], axis=1)
         ax.add_collection(
             LineCollection(
-                list(segs_bb),
-                colors=layer_color(1),
-                linewidths=1.6,
-                linestyles="--",
-                label="backbone link (< r2)",
-                zorder=2,
+                list(segs_bb), colors=layer_color(1), linewidths=z["bb"], linestyles="--", zorder=2
             )
         )
     for layer in range(1, h.depth + 1):
         sel = (h.layer == layer) & (np.arange(h.n) != h.root)
         ax.scatter(
-            xy[sel, 0],
-            xy[sel, 1],
-            s=36,
-            color=layer_color(layer),
-            edgecolors="black",
-            linewidths=0.5,
-            zorder=3,
-            label=f"layer {layer}" + (" (backbone)" if layer == 1 else ""),
-        )
+            xy[sel, 0], xy[sel, 1], s=z["dot"], color=layer_color(layer),
+            edgecolors="black", linewidths=z["edge"], zorder=3,
+        )  # fmt: skip
     ax.scatter(
-        xy[h.root, 0],
-        xy[h.root, 1],
-        s=160,
-        marker="*",
-        color=layer_color(1),
-        edgecolors="black",
-        linewidths=0.6,
-        zorder=4,
-        label="root",
-    )
+        xy[h.root, 0], xy[h.root, 1], s=z["star"], marker="*", color=layer_color(1),
+        edgecolors="black", linewidths=0.5, zorder=4,
+    )  # fmt: skip
     if h.n <= MAX_LABELS:
         for i, uid in enumerate(h.ids):
-            ax.annotate(uid, xy[i], xytext=(4, 4), textcoords="offset points", fontsize=7, zorder=5)
+            ax.annotate(uid, xy[i], xytext=(3, 3), textcoords="offset points",
+                        fontsize="x-small", zorder=5)  # fmt: skip
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal", adjustable="box")
-    ax.set_title(f"t = {data.t[k]:.0f} s", fontsize=10)
+    ax.set_title(f"t = {data.t[k]:.0f} s")
     ax.set_xlabel("east (m)")
     ax.grid(True, lw=0.3, alpha=0.5)
 
@@ -231,8 +245,9 @@ def draw_topology(
 def _title(data: RunData) -> str:
     m = data.metrics
     name = m.get("scenario", data.scenario.scenario.name)
+    field = " (field flight)" if data.kind == "field" else ""
     return (
-        f"{name}: {m.get('controller', data.scenario.flocking.controller)}, "
+        f"{name}{field}: {m.get('controller', data.scenario.flocking.controller)}, "
         f"{data.hierarchy.n} UAVs, seed {m.get('seed', data.scenario.scenario.seed)}"
     )
 
@@ -257,18 +272,24 @@ def _figure(size: tuple[float, float], dpi: int) -> Figure:
 
 
 def snapshots_figure(data: RunData, times: list[float] | None = None) -> Figure:
-    """Figs. 4/5: the topology at four instants (or at ``times``), side by side."""
+    """Figs. 4/5: the topology at four instants (or at ``times``), side by side, one extent."""
     idx = snapshot_indices(data, 4, times)
-    fig = _figure(SNAPSHOT_SIZE_IN, DPI)
-    axes = fig.subplots(1, len(idx), squeeze=False)[0]
-    path = _root_path(data)
-    for ax, k in zip(axes, idx, strict=True):
-        draw_topology(ax, data, k, path)
-    axes[0].set_ylabel("north (m)")
-    handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
-    fig.suptitle(_title(data), fontsize=11)
-    fig.subplots_adjust(left=0.05, right=0.99, top=0.86, bottom=0.2, wspace=0.25)
+    half = common_half_width(data, idx)
+    with _style(PAPER_RC):
+        fig = _figure(SNAPSHOT_SIZE_IN, DPI)
+        axes = fig.subplots(1, len(idx), squeeze=False)[0]
+        path = _root_path(data)
+        for ax, k in zip(axes, idx, strict=True):
+            draw_topology(ax, data, k, path, half)
+        axes[0].set_ylabel("north (m)")
+        handles = legend_handles(data)
+        fig.legend(handles=handles, loc="lower center", ncol=(len(handles) + 1) // 2,
+                   frameon=False, handlelength=2.2, columnspacing=1.2)  # fmt: skip
+        fig.suptitle(
+            f"{_title(data)}; every panel {2 * half:.0f} m x {2 * half:.0f} m, centred on the swarm",
+            fontsize="medium",
+        )
+        fig.subplots_adjust(left=0.075, right=0.99, top=0.84, bottom=0.27, wspace=0.35)
     return fig
 
 
@@ -283,60 +304,132 @@ def nearest_distances(data: RunData) -> FloatArray:
     return out
 
 
-def distances_figure(data: RunData) -> Figure:
-    """Every L-F pair's distance over time in the ``[r1, r2]`` band; nearest neighbours vs r1."""
+def layer_bands(values: FloatArray, layers: NDArray[np.int64]) -> dict[int, FloatArray]:
+    """Per layer, ``(3, K)``: the mean, min and max over the columns of ``values`` ``(K, m)``
+    whose ``layers`` entry is that layer."""
+    out = {}
+    for layer in np.unique(layers).tolist():
+        v = values[:, layers == layer]
+        out[int(layer)] = np.stack([v.mean(axis=1), v.min(axis=1), v.max(axis=1)])
+    return out
+
+
+def _draw_bands(ax: Axes, t: FloatArray, bands: dict[int, FloatArray]) -> None:
+    for layer, (mean, lo, hi) in bands.items():
+        c = layer_color(layer)
+        ax.fill_between(t, lo, hi, color=c, alpha=BAND_ALPHA, lw=0)
+        for edge in (lo, hi):
+            ax.plot(t, edge, color=c, lw=0.4, alpha=0.8)
+        ax.plot(t, mean, color=c, lw=1.2)
+
+
+def _band_legend(data: RunData) -> tuple[list[Any], list[str]]:
+    """Handles and labels of the distance figure: the two bands, and each layer's (band, line)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles: list[Any] = [
+        Patch(color=ANNULUS_COLOR, alpha=0.15),
+        Patch(color=COLLISION_COLOR, alpha=0.2),
+    ]
+    labels = ["[r1, r2] (top)", "closer than r1 (bottom)"]
+    for layer in range(1, data.hierarchy.depth + 1):
+        c = layer_color(layer)
+        handles.append((Patch(color=c, alpha=BAND_ALPHA, lw=0), Line2D([], [], color=c, lw=1.2)))
+        labels.append(f"layer {layer}" + (" (backbone)" if layer == 1 else ""))
+    return handles, labels
+
+
+def distances_figure(data: RunData, all_lines: bool = False) -> Figure:
+    """L-F distances in the ``[r1, r2]`` band and nearest neighbours against r1, per layer.
+
+    Each layer's UAVs (top: followers, their distance to their leader, so layer 1 is the
+    backbone leaders to the root; bottom: every UAV's distance to its nearest neighbour) as a
+    mean line over a min-max band; ``all_lines`` adds every pair's own line.
+    """
+    from matplotlib.legend_handler import HandlerTuple
+
     h = data.hierarchy
     r1, r2 = data.scenario.flocking.r1_m, data.scenario.flocking.r2_m
-    fig = _figure(DISTANCES_SIZE_IN, DPI)
-    top, bottom = fig.subplots(2, 1, sharex=True)
     f, lead = h.pairs()
     d = np.linalg.norm(data.pos[:, f] - data.pos[:, lead], axis=2)
-    top.axhspan(r1, r2, color="#009E73", alpha=0.12, label="[r1, r2]")
-    for y in (r1, r2):
-        top.axhline(y, color="#009E73", lw=0.8)
-    many = len(f) > MAX_LEGEND
-    for p in range(len(f)):
-        color = layer_color(int(h.layer[f[p]])) if many else _cycle(p)
-        label = None if many else f"{h.ids[f[p]]}-{h.ids[lead[p]]}"
-        top.plot(data.t, d[:, p], lw=0.6 if many else 1.2, color=color, alpha=0.85, label=label)
-    top.set_ylabel("follower-leader distance (m)")
-    top.set_ylim(0.0, max(r2 * 1.1, float(np.nanmax(d)) * 1.05 if d.size else r2 * 1.1))
-    top.legend(fontsize=7, ncol=5, loc="upper right")
-    top.grid(True, lw=0.3, alpha=0.5)
-    top.set_title(_title(data), fontsize=11)
     near = nearest_distances(data)
-    many = h.n > MAX_LEGEND
-    for i in range(h.n):
-        color = layer_color(int(h.layer[i])) if many else _cycle(i)
-        label = None if many else h.ids[i]
-        bottom.plot(data.t, near[:, i], lw=0.8, color=color, alpha=0.85, label=label)
-    bottom.axhspan(0.0, r1, color="#D55E00", alpha=0.15, label="closer than r1 (collision)")
-    bottom.set_ylim(0.0, max(3.0 * r1, float(np.max(near[np.isfinite(near)], initial=0.0)) * 1.05))
-    bottom.set_ylabel("nearest neighbour (m)")
-    bottom.set_xlabel("time (s)")
-    bottom.legend(fontsize=7, ncol=5, loc="upper right")
-    bottom.grid(True, lw=0.3, alpha=0.5)
-    fig.subplots_adjust(left=0.08, right=0.98, top=0.94, bottom=0.08, hspace=0.08)
+    with _style(PAPER_RC):
+        fig = _figure(DISTANCES_SIZE_IN, DPI)
+        top, bottom = fig.subplots(2, 1, sharex=True)
+        top.axhspan(r1, r2, color=ANNULUS_COLOR, alpha=0.1, lw=0)
+        for y in (r1, r2):
+            top.axhline(y, color=ANNULUS_COLOR, lw=0.6)
+        if len(f):
+            _draw_bands(top, data.t, layer_bands(d, h.layer[f]))
+        if all_lines:
+            for p in range(len(f)):
+                top.plot(data.t, d[:, p], lw=0.4, alpha=0.7, color=layer_color(int(h.layer[f[p]])))
+        top.set_ylabel("distance to leader (m)")
+        top.set_ylim(0.0, max(r2 * 1.1, float(np.nanmax(d)) * 1.05 if d.size else r2 * 1.1))
+        top.grid(True, lw=0.3, alpha=0.5)
+        top.set_title(_title(data))
+        bottom.axhspan(0.0, r1, color=COLLISION_COLOR, alpha=0.15, lw=0)
+        finite = np.where(np.isfinite(near), near, np.nan)
+        _draw_bands(bottom, data.t, layer_bands(finite, h.layer))
+        if all_lines:
+            for i in range(h.n):
+                bottom.plot(data.t, finite[:, i], lw=0.4, alpha=0.7,
+                            color=layer_color(int(h.layer[i])))  # fmt: skip
+        top_y = float(np.nanmax(finite)) if np.isfinite(finite).any() else 0.0
+        bottom.set_ylim(0.0, max(3.0 * r1, top_y * 1.05))
+        bottom.set_ylabel("to nearest UAV (m)")
+        bottom.set_xlabel("time (s)")
+        bottom.grid(True, lw=0.3, alpha=0.5)
+        handles, labels = _band_legend(data)
+        fig.legend(
+            handles,
+            labels,
+            handler_map={tuple: HandlerTuple(ndivide=1, pad=0.0)},
+            loc="lower center",
+            ncol=2,
+            frameon=False,
+            title="per layer: mean (line), min to max (band)"
+            + ("; thin: every UAV" if all_lines else ""),
+            title_fontsize="small",
+        )
+        fig.subplots_adjust(left=0.15, right=0.97, top=0.94, bottom=0.22, hspace=0.12)
     return fig
 
 
-def plot_run(
-    run_dir: str | Path, out_dir: str | Path | None = None, times: list[float] | None = None
-) -> list[Path]:
-    """Write ``snapshots.png`` and ``distances.png`` of a run into ``out_dir`` (default: the run).
+def _save(fig: Figure, stem: Path, formats: tuple[str, ...]) -> list[Path]:
+    out = []
+    with _style(PAPER_RC):
+        for fmt in formats:
+            path = stem.with_suffix(f".{fmt}")
+            fig.savefig(path, dpi=DPI, format=fmt, metadata={"Software": None} if fmt == "png"
+                        else None)  # fmt: skip
+            out.append(path)
+    return out
 
-    Returns the paths written.
+
+def plot_run(
+    run_dir: str | Path,
+    out_dir: str | Path | None = None,
+    times: list[float] | None = None,
+    formats: tuple[str, ...] = FORMATS,
+    all_lines: bool = False,
+) -> list[Path]:
+    """Write ``snapshots`` and ``distances`` of a run or flight in ``formats`` into ``out_dir``
+    (default: the folder read). Returns the paths written.
+
+    Raises:
+        InputError: not a run or flight folder, or an unknown format.
     """
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise InputError("--format", f"{bad[0] if bad else 'none'!r}: use {', '.join(FORMATS)}")
     data = load_run(run_dir)
-    out = Path(out_dir) if out_dir is not None else Path(run_dir)
+    out = Path(out_dir) if out_dir is not None else data.path
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, fig in (
-        ("snapshots.png", snapshots_figure(data, times)),
-        ("distances.png", distances_figure(data)),
-    ):
-        fig.savefig(out / name, dpi=DPI)
-        written.append(out / name)
+    written += _save(snapshots_figure(data, times), out / "snapshots", formats)
+    written += _save(distances_figure(data, all_lines), out / "distances", formats)
     return written
 
 
@@ -351,36 +444,36 @@ def animation_frames(data: RunData, max_frames: int) -> list[int]:
 def animate(
     run_dir: str | Path, out_gif: str | Path | None = None, fps: int = 10, max_frames: int = 100
 ) -> Path:
-    """Write a GIF of the run's top view (default ``RUN_DIR/animation.gif``); returns its path.
+    """Write a GIF of the top view (default ``DIR/animation.gif``); returns its path.
 
-    One frame per recorded sample (thinned to ``max_frames``), ``fps`` frames per second; the
-    view is a square of fixed size that follows the swarm.
+    One frame per recorded sample (thinned to ``max_frames``), ``fps`` frames per second, at
+    slide size (1280 x 720 px); the view is a square of fixed size that follows the swarm and
+    the legend stands beside it.
     """
     _require_matplotlib()
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     data = load_run(run_dir)
-    out = Path(out_gif) if out_gif is not None else Path(run_dir) / "animation.gif"
+    out = Path(out_gif) if out_gif is not None else data.path / "animation.gif"
     out.parent.mkdir(parents=True, exist_ok=True)
     frames = animation_frames(data, max_frames)
-    xy = data.pos[:, :, :2]
-    span = np.nanmax(xy, axis=1) - np.nanmin(xy, axis=1)
-    half = max(0.5 * float(np.nanmax(span)) * 1.15, 10.0)
+    half = common_half_width(data, list(range(len(data.t))))
     path = _root_path(data)
-    fig = _figure(ANIMATION_SIZE_IN, ANIMATION_DPI)
-    ax = fig.add_subplot()
-    fig.subplots_adjust(left=0.12, right=0.97, top=0.9, bottom=0.1)
+    with _style(SLIDE_RC):
+        fig = _figure(ANIMATION_SIZE_IN, ANIMATION_DPI)
+        ax = fig.add_axes((0.07, 0.1, 0.5, 0.8))
+        fig.legend(handles=legend_handles(data, slide=True), loc="center left",
+                   bbox_to_anchor=(0.62, 0.5), frameon=False)  # fmt: skip
+        fig.text(0.62, 0.92, _title(data), fontsize="large", va="top")
 
-    def draw(k: int) -> list[Any]:
-        ax.clear()
-        draw_topology(ax, data, k, path, half)
-        ax.set_ylabel("north (m)")
-        ax.set_title(f"{_title(data)}\nt = {data.t[k]:.0f} s", fontsize=9)
-        ax.legend(fontsize=6, loc="upper left", framealpha=0.7)
-        return []
+        def draw(k: int) -> list[Any]:
+            ax.clear()
+            draw_topology(ax, data, k, path, half, slide=True)
+            ax.set_ylabel("north (m)")
+            return []
 
-    anim = FuncAnimation(fig, draw, frames=frames, blit=False, repeat=False)
-    anim.save(str(out), writer=PillowWriter(fps=fps), dpi=ANIMATION_DPI)
+        anim = FuncAnimation(fig, draw, frames=frames, blit=False, repeat=False)
+        anim.save(str(out), writer=PillowWriter(fps=fps), dpi=ANIMATION_DPI)
     return out
 
 
@@ -389,10 +482,11 @@ def animate(
 
 def add_plot_commands(subparsers: Any) -> None:
     """Add ``plot`` and ``animate`` to ``simfc``'s subparsers (``func`` is set on each)."""
+    what = "a folder written by simfc run, or a field flight folder (simfc swarm up)"
     p = subparsers.add_parser(
-        "plot", help="draw a run's topology snapshots (Figs. 4/5) and distances as PNG"
+        "plot", help="draw the topology snapshots (Figs. 4/5) and distances (PNG, SVG, PDF)"
     )
-    p.add_argument("run_dir", type=Path, help="a folder written by simfc run")
+    p.add_argument("run_dir", type=Path, help=what)
     p.add_argument("--out", type=Path, default=None, help="output folder (default: the run folder)")
     p.add_argument(
         "--times",
@@ -402,9 +496,19 @@ def add_plot_commands(subparsers: Any) -> None:
         metavar="T",
         help="snapshot instants in seconds (default: four, evenly spread)",
     )
+    p.add_argument(
+        "--format",
+        default=",".join(FORMATS),
+        help=f"comma-separated file formats (default {','.join(FORMATS)})",
+    )
+    p.add_argument(
+        "--all-lines",
+        action="store_true",
+        help="draw every pair's distance, not only each layer's mean and band",
+    )
     p.set_defaults(func=cmd_plot)
-    a = subparsers.add_parser("animate", help="write a GIF of a run's top view")
-    a.add_argument("run_dir", type=Path, help="a folder written by simfc run")
+    a = subparsers.add_parser("animate", help="write a GIF of the top view (slide size)")
+    a.add_argument("run_dir", type=Path, help=what)
     a.add_argument(
         "--out", type=Path, default=None, help="the GIF (default: RUN_DIR/animation.gif)"
     )
@@ -416,13 +520,14 @@ def add_plot_commands(subparsers: Any) -> None:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    """``simfc plot RUN_DIR [--out DIR] [--times T ...]``."""
-    for path in plot_run(args.run_dir, args.out, args.times):
+    """``simfc plot DIR [--out DIR] [--times T ...] [--format png,svg,pdf] [--all-lines]``."""
+    formats = tuple(f.strip().lower() for f in args.format.split(",") if f.strip())
+    for path in plot_run(args.run_dir, args.out, args.times, formats, args.all_lines):
         print(path)
     return 0
 
 
 def cmd_animate(args: argparse.Namespace) -> int:
-    """``simfc animate RUN_DIR [--out FILE.gif]``."""
+    """``simfc animate DIR [--out FILE.gif]``."""
     print(animate(args.run_dir, args.out, fps=args.fps, max_frames=args.max_frames))
     return 0

@@ -370,7 +370,10 @@ class Agent:
                 self.reason = "mission time over"
                 self.done.set()
         speed = float(np.hypot(self.vel[0], self.vel[1]))
-        for out in core.due(t, speed, ping_requests=flying):
+        due = core.due(t, speed, ping_requests=flying)
+        if any(out.kind == MsgKind.STATUS for out in due):  # for the replay (docs/viewer.md)
+            self.log.write({"type": "event", "t": t, "wall": time.time(), "event": "status_sent"})
+        for out in due:
             self._send(out)
         if self.t_mission is None and t >= self.next_hello:
             self.next_hello = t + max(self.sc.protocol.beacon_s, 1.0)

@@ -8,7 +8,7 @@ Each agent appends JSON lines to ``DIR/log/ID.jsonl``:
   UNIX time, the position and velocity in the swarm's common east-north-up frame (m, m/s);
 - ``{"type": "event", "t", "wall", "event", "detail"}``: link up, mode changes, arming, take-off,
   flocking, ``mission_start``, ``leader_silent`` / ``leader_back`` (the failsafe),
-  ``landing``, ``link_lost``, ...;
+  ``status_sent`` (a leader's status broadcast, for the replay), ``landing``, ``link_lost``, ...;
 - ``{"type": "counters", ...}`` now and then and last: messages sent per kind, datagrams
   accepted and dropped per cause, PingAll results, the exit status.
 
