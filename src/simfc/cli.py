@@ -43,9 +43,11 @@ def build_parser() -> argparse.ArgumentParser:
     from simfc.experiments.cli_sweep import add_sweep_command
     from simfc.field.cli import add_field_commands
     from simfc.plots import add_plot_commands
+    from simfc.view import add_view_command
 
     add_sweep_command(sub)
     add_plot_commands(sub)
+    add_view_command(sub)
     add_field_commands(sub)
     rp = sub.add_parser("reproduce", help="regenerate the paper's tables and figures")
     rp.add_argument(
