@@ -10,6 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 from PIL import Image
 
+from replay_helpers import write_flight_logs
 from simfc import plots, scenario, simulate, write_run
 from simfc.errors import InputError
 
@@ -80,13 +81,27 @@ def test_backbone_links_are_layer_1_pairs_within_r2(run_dir: Path) -> None:
 
 def test_plot_writes_snapshots_and_distances(run_dir: Path, tmp_path: Path) -> None:
     written = plots.plot_run(run_dir, tmp_path / "figs")
-    assert [p.name for p in written] == ["snapshots.png", "distances.png"]
+    assert [p.name for p in written] == [
+        "snapshots.png", "snapshots.svg", "snapshots.pdf",
+        "distances.png", "distances.svg", "distances.pdf",
+    ]  # fmt: skip
     sizes = {
-        "snapshots.png": tuple(int(x * plots.DPI) for x in plots.SNAPSHOT_SIZE_IN),
-        "distances.png": tuple(int(x * plots.DPI) for x in plots.DISTANCES_SIZE_IN),
+        "snapshots.png": tuple(round(x * plots.DPI) for x in plots.SNAPSHOT_SIZE_IN),
+        "distances.png": tuple(round(x * plots.DPI) for x in plots.DISTANCES_SIZE_IN),
     }
     for path in written:
         assert path.stat().st_size > 10_000
+        if path.suffix == ".pdf":
+            assert path.read_bytes()[:5] == b"%PDF-"
+            continue
+        if path.suffix == ".svg":
+            import xml.etree.ElementTree as ET
+
+            root = ET.parse(path).getroot()
+            assert root.tag.endswith("svg")
+            want = "east (m)" if path.stem == "snapshots" else "time (s)"
+            assert want in path.read_text()  # text stays text (svg.fonttype none)
+            continue
         with Image.open(path) as im:
             assert im.format == "PNG"
             assert im.size == sizes[path.name]
@@ -99,8 +114,55 @@ def test_plot_writes_snapshots_and_distances(run_dir: Path, tmp_path: Path) -> N
         assert color_pixels(snap, color) > 200
         quarters = np.array_split(snap, 4, axis=1)
         assert all(color_pixels(q, color) > 20 for q in quarters)
-    dist = rgb(written[1])
-    assert color_pixels(dist, "#DFF1EA", tol=12) > 10_000  # the shaded [r1, r2] band
+    dist = rgb(written[3])
+    assert color_pixels(dist, "#E5F5F0", tol=10) > 10_000  # the shaded [r1, r2] band
+
+
+def test_snapshot_panels_share_one_extent_and_a_full_legend(run_dir: Path) -> None:
+    data = plots.load_run(run_dir)
+    fig = plots.snapshots_figure(data)
+    axes = fig.axes
+    assert len(axes) == 4
+    widths = {round(ax.get_xlim()[1] - ax.get_xlim()[0], 6) for ax in axes}
+    heights = {round(ax.get_ylim()[1] - ax.get_ylim()[0], 6) for ax in axes}
+    assert len(widths) == 1 and widths == heights  # one square extent for every panel
+    idx = plots.snapshot_indices(data, 4)
+    for ax, k in zip(axes, idx, strict=True):
+        x0, x1 = ax.get_xlim()
+        y0, y1 = ax.get_ylim()
+        xy = data.pos[k, :, :2]
+        assert np.all((xy[:, 0] > x0) & (xy[:, 0] < x1) & (xy[:, 1] > y0) & (xy[:, 1] < y1))
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    for want in ("follower-leader link", "backbone link (< r2)", "root path (planned)",
+                 "layer 1 (backbone)", "layer 2", "root", "track, last 10 s"):  # fmt: skip
+        assert want in labels
+    assert f"every panel {next(iter(widths)):.0f} m" in fig.texts[0].get_text()
+
+
+def test_distance_bands_are_per_layer_mean_min_and_max() -> None:
+    values = np.array([[1.0, 3.0, 10.0], [2.0, 6.0, 20.0]])
+    layers = np.array([2, 2, 3])
+    bands = plots.layer_bands(values, layers)
+    np.testing.assert_allclose(bands[2], [[2.0, 4.0], [1.0, 2.0], [3.0, 6.0]])
+    np.testing.assert_allclose(bands[3], [[10.0, 20.0]] * 3)
+
+
+def test_distances_show_bands_and_every_line_only_on_request(run_dir: Path) -> None:
+    data = plots.load_run(run_dir)
+    lean = plots.distances_figure(data)
+    full = plots.distances_figure(data, all_lines=True)
+    f, _ = data.hierarchy.pairs()
+    top_lean, top_full = lean.axes[0], full.axes[0]
+    # per layer: a mean line and the two band edges, beside the r1/r2 lines
+    assert len(top_full.lines) - len(top_lean.lines) == len(f)
+    assert len(full.axes[1].lines) - len(lean.axes[1].lines) == data.hierarchy.n
+    layers = len(np.unique(data.hierarchy.layer[f]))
+    assert len(top_lean.lines) == 2 + 3 * layers
+    assert len(top_lean.collections) == layers  # one band per layer
+    labels = [t.get_text() for t in lean.legends[0].get_texts()]
+    assert "layer 1 (backbone)" in labels and "layer 2" in labels
+    assert all(t.get_fontsize() >= 7 for t in lean.legends[0].get_texts())  # readable at 3.5 in
+    assert lean.get_size_inches()[0] == pytest.approx(3.5)
 
 
 def test_plot_defaults_to_the_run_folder(run_dir: Path) -> None:
@@ -117,8 +179,7 @@ def test_animate_writes_a_gif_with_one_frame_per_sample(run_dir: Path, tmp_path:
     with Image.open(out) as im:
         assert im.format == "GIF"
         assert im.n_frames == 8
-        size = tuple(int(x * plots.ANIMATION_DPI) for x in plots.ANIMATION_SIZE_IN)
-        assert im.size == size
+        assert im.size == (1280, 720)  # a 16:9 slide
         assert im.info["duration"] == pytest.approx(200, abs=10)  # 5 frames per second
     first, last = rgb(out, 0), rgb(out, 7)
     assert not np.array_equal(first, last)  # the swarm moved
@@ -145,12 +206,20 @@ def test_plot_commands(run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixt
     plots.add_plot_commands(sub)
     args = parser.parse_args(["plot", str(run_dir), "--out", str(tmp_path / "p")])
     assert args.func(args) == 0
-    assert (tmp_path / "p" / "snapshots.png").is_file()
-    assert (tmp_path / "p" / "distances.png").is_file()
-    args = parser.parse_args(["plot", str(run_dir), "--out", str(tmp_path / "q"), "--times", "5"])
+    for name in ("snapshots", "distances"):
+        assert {p.name for p in (tmp_path / "p").glob(f"{name}.*")} == {
+            f"{name}.png",
+            f"{name}.svg",
+            f"{name}.pdf",
+        }
+    args = parser.parse_args(
+        ["plot", str(run_dir), "--out", str(tmp_path / "q"), "--times", "5", "--format", "png"]
+    )
     assert args.func(args) == 0
-    with Image.open(tmp_path / "q" / "snapshots.png") as im:
-        assert im.size[0] > 0
+    assert sorted(p.name for p in (tmp_path / "q").iterdir()) == ["distances.png", "snapshots.png"]
+    args = parser.parse_args(["plot", str(run_dir), "--format", "jpg"])
+    with pytest.raises(InputError, match="--format"):
+        args.func(args)
     gif = tmp_path / "a.gif"
     args = parser.parse_args(["animate", str(run_dir), "--out", str(gif), "--max-frames", "3"])
     assert args.func(args) == 0
@@ -161,3 +230,19 @@ def test_plot_commands(run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixt
     args = parser.parse_args(["animate", str(tmp_path)])
     with pytest.raises(InputError, match="not a run folder"):
         args.func(args)
+
+
+def test_plot_and_animate_take_a_field_flight_folder(tmp_path: Path) -> None:
+    write_flight_logs(tmp_path / "flight", duration_s=12.0)
+    written = plots.plot_run(tmp_path / "flight", tmp_path / "figs", formats=("png",))
+    assert [p.name for p in written] == ["snapshots.png", "distances.png"]
+    snap = rgb(written[0])
+    assert color_pixels(snap, plots.layer_color(1)) > 200
+    assert color_pixels(snap, plots.layer_color(2)) > 50
+    gif = plots.animate(tmp_path / "flight", tmp_path / "f.gif", max_frames=4)
+    with Image.open(gif) as im:
+        assert im.n_frames == 4
+    assert (
+        "(field flight)"
+        in plots.snapshots_figure(plots.load_run(tmp_path / "flight")).texts[0].get_text()
+    )

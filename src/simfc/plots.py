@@ -91,7 +91,7 @@ def _style(rc: dict[str, Any]) -> Iterator[None]:
     _require_matplotlib()
     import matplotlib as mpl
 
-    with mpl.rc_context(rc):
+    with mpl.rc_context(rc):  # type: ignore[arg-type]
         yield
 
 
@@ -285,9 +285,9 @@ def snapshots_figure(data: RunData, times: list[float] | None = None) -> Figure:
         handles = legend_handles(data)
         fig.legend(handles=handles, loc="lower center", ncol=(len(handles) + 1) // 2,
                    frameon=False, handlelength=2.2, columnspacing=1.2)  # fmt: skip
+        side = f"{2 * half:.0f} m"
         fig.suptitle(
-            f"{_title(data)}; every panel {2 * half:.0f} m x {2 * half:.0f} m, centred on the swarm",
-            fontsize="medium",
+            f"{_title(data)}; every panel {side} x {side}, centred on the swarm", fontsize="medium"
         )
         fig.subplots_adjust(left=0.075, right=0.99, top=0.84, bottom=0.27, wspace=0.35)
     return fig
