@@ -272,13 +272,26 @@
     xaxis: { title: { text: "time (s)" }, range: [T[0], T[K - 1]] },
     yaxis: { title: { text: "pairs" }, rangemode: "tozero", domain: [0.25, 1] },
     yaxis2: { domain: [0, 0.18], showticklabels: false, range: [-1, 1], title: { text: "" } },
-    shapes: [{ type: "line", xref: "x", yref: "paper", x0: T[0], x1: T[0], y0: 0, y1: 1, line: { color: "#111", width: 1.5 } }],
     hovermode: "closest",
   };
   Plotly.newPlot(tlDiv, tl, tlLayout, cfg);
+  // the timeline's cursor is a plain element over the plot: moving it costs no redraw
+  const cursor = document.createElement("div");
+  cursor.id = "cursor";
+  tlDiv.style.position = "relative";
+  tlDiv.appendChild(cursor);
+  function moveCursor(t) {
+    const L = tlDiv._fullLayout;
+    if (!L || !L.xaxis) return;
+    cursor.style.left = `${L._size.l + L.xaxis.l2p(t)}px`;
+    cursor.style.top = `${L._size.t}px`;
+    cursor.style.height = `${L._size.h}px`;
+  }
+  tlDiv.on("plotly_relayout", () => moveCursor(T[st.k]));
+  tlDiv.on("plotly_afterplot", () => moveCursor(T[st.k]));
 
   // ------------------------------------------------------------------ drawing a frame
-  function update(gd, f, is3d) {
+  function update(gd, f, is3d, layout) {
     const names = ["links", "outside", "close", "closeMarks", "bcast", "rings", "sel"];
     const parts = names.map((n) => [tr[n], f[n], []]);
     f.layers.forEach((l, L) => parts.push([TRACE.length + L, l, l.text]));
@@ -289,7 +302,7 @@
     else upd.text = parts.map((p) => p[2]);
     upd["marker.size"] = idx.map((n) => (n === tr.bcast ? f.bcast.size : baseSize[is3d ? "3d" : "2d"][n]));
     if (!is3d) upd["marker.opacity"] = idx.map((n) => (n === tr.bcast ? f.bcast.opacity : 1));
-    return Plotly.restyle(gd, upd, idx);
+    return Plotly.update(gd, upd, layout || {}, idx); // one redraw: data and view together
   }
 
   function setFrame(k, fromPlay) {
@@ -298,19 +311,12 @@
     if (!fromPlay) st.simT = T[k];
     const f = frame(k);
     st.last = f;
-    update(topDiv, f, false);
-    if (st.follow) {
-      const r = topRange(k);
-      Plotly.relayout(topDiv, { "xaxis.range": r.x, "yaxis.range": r.y });
-    }
+    const r = st.follow ? topRange(k) : null;
+    update(topDiv, f, false, r ? { "xaxis.range": r.x, "yaxis.range": r.y } : {});
     if (threeReady && st.three) {
-      update(threeDiv, f, true);
-      if (st.follow) {
-        const r = topRange(k);
-        Plotly.relayout(threeDiv, { "scene.xaxis.range": r.x, "scene.yaxis.range": r.y });
-      }
+      update(threeDiv, f, true, r ? { "scene.xaxis.range": r.x, "scene.yaxis.range": r.y } : {});
     }
-    Plotly.relayout(tlDiv, { "shapes[0].x0": T[k], "shapes[0].x1": T[k] });
+    moveCursor(T[k]);
     slider.value = String(k);
     clock.textContent = `t = ${T[k].toFixed(1)} s` + (K > 1 ? ` (${k + 1}/${K})` : "");
     showInfo();
