@@ -138,12 +138,12 @@ def view_limits(points: FloatArray, half: float) -> tuple[float, float, float, f
 
 def _sizes(n: int, slide: bool) -> dict[str, float]:
     """Marker sizes and line widths that keep a big swarm readable."""
-    crowd = min(1.0, (30.0 / max(n, 1)) ** 0.5)
+    crowd = min(1.0, (12.0 / max(n, 1)) ** 0.5)  # 9 UAVs: full size; 51: half; 500: 0.15
     scale = 2.2 if slide else 1.0
     return {
-        "dot": scale * max(4.0, 16.0 * crowd),
+        "dot": scale * max(3.0, 16.0 * crowd),
         "star": scale * max(30.0, 70.0 * crowd),
-        "lf": (1.4 if slide else 0.6) * max(0.5, crowd),
+        "lf": (1.4 if slide else 0.6) * max(0.6, crowd),
         "bb": 2.2 if slide else 1.0,
         "trail": (1.2 if slide else 0.5) * max(0.5, crowd),
         "edge": 0.4 if n <= 30 else 0.2,
@@ -461,7 +461,7 @@ def animate(
     path = _root_path(data)
     with _style(SLIDE_RC):
         fig = _figure(ANIMATION_SIZE_IN, ANIMATION_DPI)
-        ax = fig.add_axes((0.07, 0.1, 0.5, 0.8))
+        ax = fig.add_axes((0.06, 0.08, 0.52, 0.86))
         fig.legend(handles=legend_handles(data, slide=True), loc="center left",
                    bbox_to_anchor=(0.62, 0.5), frameon=False)  # fmt: skip
         fig.text(0.62, 0.92, _title(data), fontsize="large", va="top")

@@ -271,6 +271,7 @@ def report_markdown(
     figs = sorted(p for p in rep.files if p.suffix == ".png")
     if figs:
         parts.append("## Figures\n")
+        parts.append("Each figure is also written as SVG and PDF beside its PNG.\n")
         parts += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in figs]
         parts.append("")
     return "\n".join(parts) + "\n"
