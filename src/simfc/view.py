@@ -216,10 +216,18 @@ def write_view(
     target = Path(out) if out is not None else data.path / VIEW_NAME
     _check_out(target)
     text = render_page(page_data(data, max_points))
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_file(target) as tmp:
-        tmp.write_text(text, encoding="utf-8")
+    _write(target, text)
     return target
+
+
+def _write(target: Path, text: str) -> None:
+    """Write ``text`` to ``target`` atomically; an unwritable place is bad input."""
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_file(target) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise InputError(str(target), f"cannot write it ({exc.strerror or exc})") from None
 
 
 # --------------------------------------------------------------------------- sweeps
@@ -313,8 +321,7 @@ def write_sweep_view(folder: Path, out: Path | None = None, max_points: int = MA
     target = out if out is not None else folder / VIEW_NAME
     _check_out(target)
     views = {run: write_view(run, max_points=max_points) for run in run_folders(folder)}
-    with atomic_file(target) as tmp:
-        tmp.write_text(sweep_page(folder, views), encoding="utf-8")
+    _write(target, sweep_page(folder, views))
     return target
 
 
