@@ -97,9 +97,10 @@
   function frame(k) {
     const t = T[k];
     const f = {};
+    // markers as typed arrays (no per-point boxing); hover texts per frame only when rich
     f.layers = layerIdx.map((idx) => ({
-      x: idx.map((i) => X(k, i)), y: idx.map((i) => Y(k, i)), z: idx.map((i) => Z(k, i)),
-      text: idx.map((i) => hoverText(k, i)),
+      x: Float64Array.from(idx, (i) => X(k, i)), y: Float64Array.from(idx, (i) => Y(k, i)),
+      z: Float64Array.from(idx, (i) => Z(k, i)), text: RICH_HOVER ? idx.map((i) => hoverText(k, i)) : null,
     }));
     f.root = { x: [X(k, D.root)], y: [Y(k, D.root)], z: [Z(k, D.root)], text: [hoverText(k, D.root)] };
     const lx = [], ly = [], lz = [], ox = [], oy = [], oz = [];
@@ -195,7 +196,8 @@
     TRACE.forEach((name, n) => { tr[name] = n; });
     const size = N > 2000 ? 4 : N > 300 ? 6 : 10;
     layerIdx.forEach((idx, L) => {
-      list.push(Object.assign({ type, mode: "markers", x: f.layers[L].x, y: f.layers[L].y, text: f.layers[L].text,
+      const text = f.layers[L].text || idx.map((i) => hoverText(0, i));
+      list.push(Object.assign({ type, mode: "markers", x: f.layers[L].x, y: f.layers[L].y, text,
         customdata: idx, hoverinfo: "text", name: `layer ${L + 1}` + (L === 0 ? " (backbone)" : ""), meta: "uav",
         marker: { size: gl === "3d" ? size * 0.6 : size, color: D.layer_colors[L], line: { width: N > 2000 ? 0 : 1, color: "#222" } } },
       z3(f.layers[L])));
@@ -299,7 +301,7 @@
     const idx = parts.map((p) => p[0]);
     const upd = { x: parts.map((p) => p[1].x), y: parts.map((p) => p[1].y) };
     if (is3d) upd.z = parts.map((p) => p[1].z);
-    else upd.text = parts.map((p) => p[2]);
+    else if (RICH_HOVER) upd.text = parts.map((p) => p[2]); // else the static ids stay
     upd["marker.size"] = idx.map((n) => (n === tr.bcast ? f.bcast.size : baseSize[is3d ? "3d" : "2d"][n]));
     if (!is3d) upd["marker.opacity"] = idx.map((n) => (n === tr.bcast ? f.bcast.opacity : 1));
     return Plotly.update(gd, upd, layout || {}, idx); // one redraw: data and view together
