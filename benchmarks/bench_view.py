@@ -6,7 +6,10 @@ scenario with a generated hierarchy of 1,000 and 10,000 UAVs (``swarm.size=N``,
 ideal sensing and network, no PingAll, a sample every second for 100 s). For each: the time to
 write ``view.html``, its size, the time from opening it in headless Chromium (Debian's
 ``chromium``, driven by Playwright) to the page being ready, and the mean time of one frame
-(moving the slider one sample: every trace of both views redrawn, two animation frames waited).
+(moving the slider one sample): ``script`` is the page's own work and plotly.js's (what a
+machine with a GPU pays, plus a few milliseconds of drawing), ``drawn`` waits for two animation
+frames after each, so it includes the WebGL drawing, here in software (``--disable-gpu``:
+SwiftShader on the CPU), the bulk of it at 10^4 UAVs.
 
 It is a script, not a test (pytest does not collect it)::
 
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import shutil
 import sys
@@ -65,26 +69,30 @@ def run_folder(n: int | None, root: Path) -> Path:
     return write_run(root / f"run-{n or 'line'}", simulate(sc))
 
 
-def measure_page(browser: Any, page_path: Path) -> tuple[float, float, int]:
-    """Load time (s), mean frame time (ms) and UAV markers of a page in ``browser``."""
+def measure_page(browser: Any, page_path: Path) -> tuple[float, float, float, int]:
+    """Load time (s), script and drawn time of one frame (ms), UAV markers of a page."""
     page = browser.new_page()
     t0 = time.perf_counter()
     page.goto(page_path.resolve().as_uri())
     page.wait_for_function("window.simfcView && window.simfcView.ready", timeout=600_000)
     page.evaluate("new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
     load_s = time.perf_counter() - t0
-    frame_ms = page.evaluate(
+    script_ms, drawn_ms = page.evaluate(
         """async (frames) => {
             const raf = () => new Promise(r => requestAnimationFrame(r));
-            const t0 = performance.now();
+            let t0 = performance.now();
+            for (let k = 1; k <= frames; k++) simfcView.setFrame(k);
+            const script = (performance.now() - t0) / frames;
+            await raf(); await raf();
+            t0 = performance.now();
             for (let k = 1; k <= frames; k++) { simfcView.setFrame(k); await raf(); await raf(); }
-            return (performance.now() - t0) / frames;
+            return [script, (performance.now() - t0) / frames];
         }""",
         FRAMES,
     )
     markers = int(page.evaluate("simfcView.markers().length"))
     page.close()
-    return load_s, float(frame_ms), markers
+    return load_s, float(script_ms), float(drawn_ms), markers
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -96,8 +104,9 @@ def main(argv: list[str] | None = None) -> int:
     root = Path(tempfile.mkdtemp(prefix="simfc-bench-view-"))
     profile = Path(tempfile.mkdtemp(prefix="simfc-chromium-"))
     print(f"python {platform.python_version()}, {platform.machine()}; chromium {CHROMIUM}")
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'UAVs':>6} {'samples':>7} {'build s':>8} {'page MB':>8} {'load s':>7} "
-          f"{'frame ms':>9} {'markers':>8}")  # fmt: skip
+          f"{'script ms':>9} {'drawn ms':>9} {'markers':>8}")  # fmt: skip
     try:
         with sync_playwright() as pw:
             browser = pw.chromium.launch_persistent_context(
@@ -109,15 +118,15 @@ def main(argv: list[str] | None = None) -> int:
                 t0 = time.perf_counter()
                 page = write_view(run)
                 build_s = time.perf_counter() - t0
-                load_s, frame_ms, markers = measure_page(browser, page)
+                load_s, script_ms, drawn_ms, markers = measure_page(browser, page)
                 import json
 
                 meta = json.loads((run / "metrics.json").read_text())
                 samples = int(meta["duration"]) + 1
                 print(
                     f"{meta['n_uavs']:>6} {samples:>7} {build_s:>8.2f} "
-                    f"{page.stat().st_size / 1e6:>8.1f} {load_s:>7.2f} {frame_ms:>9.1f} "
-                    f"{markers:>8}",
+                    f"{page.stat().st_size / 1e6:>8.1f} {load_s:>7.2f} {script_ms:>9.1f} "
+                    f"{drawn_ms:>9.1f} {markers:>8}",
                     flush=True,
                 )
             browser.close()
