@@ -12,7 +12,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from simfc import cli, results
+from simfc import cli, outdir, results
 from simfc import scenario as sc
 
 COLUMNS = ["t", "id", "x", "y", "z", "vx", "vy", "vz"]
@@ -31,6 +31,8 @@ def test_run_writes_the_three_files_and_reruns_identically(tmp_path: Path, simfc
     assert p.returncode == 0, p.stderr
     assert "Traceback" not in p.stderr
     assert sorted(f.name for f in out.iterdir()) == [
+        "broadcasts.parquet",  # the two optional replay files (docs/viewer.md)
+        "leader_age.parquet",
         "metrics.json",
         "scenario.toml",
         "trajectory.parquet",
@@ -89,7 +91,9 @@ def test_a_rerun_replaces_the_run_files_in_place(tmp_path: Path) -> None:
     assert cli.main(["run", str(f), "--out", str(out), "--quiet"]) == 0
     assert out.stat().st_ino == inode  # the folder itself was not renamed
     assert json.loads((out / "metrics.json").read_text())["n_uavs"] == 2 + 2  # the stale one went
-    assert sorted(p.name for p in out.iterdir()) == sorted(results.RUN_FILES)
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        (*results.RUN_FILES, *outdir.REPLAY_FILES)
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "tiny.toml"]  # no temp folder
 
 

@@ -29,9 +29,14 @@ from pathlib import Path
 from simfc.errors import InputError
 
 RUN_FILES = ("metrics.json", "scenario.toml", "trajectory.parquet")  # = results.RUN_FILES
-# what simfc itself puts in a run folder: the run, then `simfc plot` and `simfc animate`
-PLOT_FILES = ("snapshots.png", "distances.png", "animation.gif")
-RUN_FOLDER = (*RUN_FILES, *PLOT_FILES, ".*.tmp")
+# the run's optional replay files (results.write_run), then `simfc plot`, `animate` and `view`
+REPLAY_FILES = ("broadcasts.parquet", "leader_age.parquet")
+PLOT_FILES = (
+    *(f"{name}.{ext}" for name in ("snapshots", "distances") for ext in ("png", "svg", "pdf")),
+    "animation.gif",
+    "view.html",
+)
+RUN_FOLDER = (*RUN_FILES, *REPLAY_FILES, *PLOT_FILES, ".*.tmp")
 TMP_EXTRA = 16  # characters a temporary sibling adds to a name: ".NAME.XXXXXXXX.tmp"
 DEFAULT_NAME_MAX = 255
 DEFAULT_PATH_MAX = 4096
