@@ -128,3 +128,13 @@ def test_set_reaches_every_run_and_failures_exit_1(tmp_path: Path, simfc_cli: An
     )
     assert bad.returncode in (1, 2), bad.stderr
     assert "Traceback" not in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_the_report_names_the_separation_scheme(rep) -> None:  # type: ignore[no-untyped-def]
+    from simfc.experiments.reproduce import separation_line
+
+    _, out = rep
+    text = (out / "REPORT.md").read_text()
+    assert "Separation: the layer scheme" in text and "threat radius 6 m" in text
+    paper_line = separation_line(["flocking.threat_scope=siblings"])
+    assert paper_line.startswith("Separation: the paper's scheme") and "2 m = r1" in paper_line

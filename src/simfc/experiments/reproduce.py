@@ -273,7 +273,7 @@ def reproduce(
         tables=tables, claims=found, wall_s=wall, runs=len(runs), files=files, failed=failed
     )
     report = out / "REPORT.md"
-    report.write_text(report_markdown(rep, seeds, ctrls, backend, out))
+    report.write_text(report_markdown(rep, seeds, ctrls, backend, out, extra))
     rep.files.append(report)
     if echo:
         for t in tables.values():
@@ -345,12 +345,44 @@ def _ns3_points(conditions: list[str]) -> list[paper.Run]:
     return sensitivity.runs([1], backend="ns3", conditions=conditions)
 
 
+def separation_line(overrides: list[str]) -> str:
+    """One sentence naming the separation scheme the runs used (``docs/safety.md``)."""
+    from simfc import scenario as scn
+    from simfc.network.topology import plan_of
+    from simfc.separation import threat_radius
+    from simfc.swarm import build_hierarchy
+
+    s = scn.load("line", overrides)
+    f = s.flocking
+    plan = plan_of(s.network.channel, build_hierarchy(s.swarm, f))
+    if f.threat_scope == "siblings":
+        return (
+            f"Separation: the paper's scheme (siblings only, threat radius {threat_radius(f):g} "
+            f"m = r1; channel plan {plan}; clock phases spread over "
+            f"{s.network.tick_spread_s * 1e3:g} ms)."
+        )
+    return (
+        f"Separation: the layer scheme (docs/safety.md): every UAV of one's layer heard on the "
+        f"layer's channel (channel plan {plan}), threat radius {threat_radius(f):g} m now or "
+        f"within {f.threat_horizon_s:g} s, vertical resolution; clock phases spread over "
+        f"{s.network.tick_spread_s * 1e3:g} ms. The paper's scheme: --set "
+        "flocking.threat_scope=siblings --set network.channel.channel_plan=per-cluster --set "
+        "network.tick_spread_s=0."
+    )
+
+
 def report_markdown(
-    rep: Reproduction, seeds: int, ctrls: list[str], backend: str | None, out: Path
+    rep: Reproduction,
+    seeds: int,
+    ctrls: list[str],
+    backend: str | None,
+    out: Path,
+    overrides: list[str] | None = None,
 ) -> str:
     """``REPORT.md``: the tables beside the paper's, magnitude gaps, figures and claims."""
     parts = [
         "# Reproduction of the SIMFC paper's experiments\n",
+        separation_line(list(overrides or [])) + "\n",
         f"{rep.runs} runs, {seeds} seeds each, network backend "
         f"`{backend or 'channel'}`; {rep.wall_s:.1f} s wall. Cells: the paper's value; ours as "
         "the mean over the seeds ± the half-width of its 95 % confidence interval (Student's t, "
