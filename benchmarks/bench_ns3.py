@@ -2,7 +2,7 @@
 
 :class:`~simfc.network.ns3.NS3Network` is driven directly, control period by control period
 (T0 = 0.1 s), with the positions of the built-in ``line`` scenario's formation
-(``simulation.build_world`` / ``initial_state``) flying east at 10 m/s, and a SIMFC-like load:
+(``world.build_world`` / ``initial_state``) flying east at 10 m/s, and a SIMFC-like load:
 
 - leader status: every 5 s (T22) per leader, one broadcast to its followers;
 - beacon: every 1 s per follower, one broadcast to its radio cell (a station's AP and sibling
@@ -57,7 +57,7 @@ from simfc.network.base import Deliveries, MsgKind, Transmissions  # noqa: E402
 from simfc.pingall import PingAll  # noqa: E402
 from simfc.rng import stream  # noqa: E402
 from simfc.scenario import PingAllSection  # noqa: E402
-from simfc.simulation import build_world, initial_state  # noqa: E402
+from simfc.world import build_world, initial_state  # noqa: E402
 
 T0_S = 0.1
 SPEED_MPS = 10.0

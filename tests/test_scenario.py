@@ -11,8 +11,9 @@ from typing import Any
 import pytest
 
 from simfc import scenario as sc
+from simfc import world
 from simfc.errors import InputError
-from simfc.simulation import build_world
+from simfc.world import build_world
 
 
 def test_builtins_are_line_and_circle_with_table_1_values() -> None:
@@ -26,8 +27,8 @@ def test_builtins_are_line_and_circle_with_table_1_values() -> None:
         f = s.flocking
         assert (f.r1_m, f.r2_m, f.v_max_mps, s.trajectory.speed_mps) == (2.0, 70.0, 15.0, 10.0)
         assert (s.timing.T21_s, s.timing.T22_s) == (3.0, 5.0)
-    assert sc.steps(sc.load("line")) == 1000  # 1000 m at 10 m/s in T0 = 0.1 s periods
-    assert sc.steps(sc.load("circle")) == 3000
+    assert world.steps(sc.load("line")) == 1000  # 1000 m at 10 m/s in T0 = 0.1 s periods
+    assert world.steps(sc.load("circle")) == 3000
 
 
 def test_unknown_builtin_is_refused_naming_the_builtins() -> None:
@@ -191,10 +192,10 @@ def test_relative_track_file_resolves_against_the_scenario_folder(tmp_path: Path
     f.write_text('[swarm]\nshape = [1, 1]\n[trajectory]\nkind = "track"\nfile = "track.csv"\n')
     s = sc.load(str(f))
     assert s.trajectory.file == str((tmp_path / "sub" / "track.csv").resolve())
-    assert math.isclose(sc.root_duration_s(s), 10.0)
+    assert math.isclose(world.run_duration_s(s), 10.0)
 
 
 def test_duration_and_steps() -> None:
     s = sc.load("line", ["scenario.duration_s=12.34", "timing.T0_s=0.1"])
-    assert sc.root_duration_s(s) == 12.34 and sc.steps(s) == 124
-    assert sc.steps(sc.load("line", ["scenario.duration_s=10"])) == 100
+    assert world.run_duration_s(s) == 12.34 and world.steps(s) == 124
+    assert world.steps(sc.load("line", ["scenario.duration_s=10"])) == 100

@@ -9,7 +9,8 @@ from simfc.controllers.base import FlockingParams, Observation
 from simfc.errors import InputError
 from simfc.results import write_run
 from simfc.scenario import Scenario, dump_toml, load
-from simfc.simulation import RunResult, simulate
+from simfc.simulation import simulate
+from simfc.summary import RunResult
 from simfc.swarm import Hierarchy, SwarmState, build_hierarchy
 
 __version__ = "0.1.0"

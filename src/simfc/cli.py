@@ -105,7 +105,8 @@ def _progress_runner(quiet: bool) -> tuple[Callable[[float, float], None] | None
 def cmd_run(args: argparse.Namespace) -> int:
     from simfc import report, scenario
     from simfc.results import write_run
-    from simfc.simulation import build_world, simulate
+    from simfc.simulation import simulate
+    from simfc.world import build_world
 
     sc = scenario.load(args.scenario, args.overrides)
     build_world(sc)  # every input check before anything runs or is written

@@ -26,11 +26,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simfc import messages, network, protocol, sensing
+from simfc.batch import BatchLayout, combined_hierarchy
 from simfc.controllers import ControllerSpec
 from simfc.controllers.base import FlockingParams, Observation
 from simfc.messages import MessageStore
 from simfc.neighbors import directed
-from simfc.network.base import CONTROL_KINDS, Deliveries, MsgKind, NetworkBackend, Transmissions
+from simfc.network.base import CONTROL_KINDS, Deliveries, MsgKind, Transmissions
 from simfc.network.topology import RadioTopology
 from simfc.pingall import PingAll
 from simfc.rng import stream
@@ -53,42 +54,6 @@ class Periods:
     T22_s: FloatArray
 
 
-def combined_hierarchy(hs: list[Hierarchy]) -> tuple[Hierarchy, IntArray]:
-    """One hierarchy of disjoint trees (global indices) and the UAV offset of each run."""
-    off = np.concatenate([[0], np.cumsum([h.n for h in hs])]).astype(np.int64)
-    parent = np.concatenate(
-        [np.where(h.parent >= 0, h.parent + o, -1) for h, o in zip(hs, off, strict=False)]
-    )
-    layer = np.concatenate([h.layer for h in hs])
-    ids = tuple(i for h in hs for i in h.ids)
-    return Hierarchy(ids=ids, parent=parent, layer=layer, root=int(hs[0].root)), off
-
-
-def split_tx(tx: Transmissions, rep_of_uav: IntArray, off: IntArray, R: int) -> list[Transmissions]:
-    """The period's transmissions cut per run, with run-local UAV indices."""
-    row_rep = rep_of_uav[tx.src]
-    rx_rep = row_rep[tx.rx_msg]
-    out = []
-    for r in range(R):
-        rows = np.flatnonzero(row_rep == r)
-        new_index = np.full(tx.m, -1, dtype=np.int64)
-        new_index[rows] = np.arange(len(rows))
-        rx = rx_rep == r
-        out.append(
-            Transmissions(
-                msg_id=tx.msg_id[rows],
-                src=tx.src[rows] - off[r],
-                kind=tx.kind[rows],
-                size_bytes=tx.size_bytes[rows],
-                t_sent=tx.t_sent[rows],
-                broadcast=tx.broadcast[rows],
-                rx_msg=new_index[tx.rx_msg[rx]],
-                rx_dst=tx.rx_dst[rx] - off[r],
-            )
-        )
-    return out
-
-
 class Comms:
     """Knowledge, protocol timers, network backends and PingAll of a batch of runs."""
 
@@ -102,9 +67,10 @@ class Comms:
         sc = scenarios[0]  # sections shared by the batch come from the first run
         self.sc, self.scs, self.spec = sc, scenarios, spec
         self.h, self.off = combined_hierarchy(hierarchies)
-        self.R = len(scenarios)
+        self.layout = BatchLayout.of(hierarchies)
+        self.R = self.layout.R
         sizes = [h.n for h in hierarchies]
-        self.rep = np.repeat(np.arange(self.R), sizes)
+        self.rep = self.layout.run
         n = self.h.n
         self.n = n
         self.leader = self.h.leader_of()
@@ -117,20 +83,12 @@ class Comms:
             for h, s in zip(hierarchies, scenarios, strict=True)
         ]
         self.topo = RadioTopology.concat(topos, self.h, self.off)
-        # one backend for the whole batch when the backend can carry one, else one per run
+        # one batch interface, whether the backend carries the batch or one instance per run
         rngs = [stream(s.scenario.seed, "channel") for s in scenarios]
-        many = network.get_many(sc.network.backend)
-        self.batch: network.BatchNetwork | None = (
-            many(scenarios, hierarchies, rngs) if many is not None else None
+        self.net: network.BatchNetwork = network.open_batch(
+            sc.network.backend, scenarios, hierarchies, rngs
         )
-        self.backends: list[NetworkBackend] = (
-            []
-            if self.batch is not None
-            else [
-                network.get(s.network.backend)(s, h, g)
-                for s, h, g in zip(scenarios, hierarchies, rngs, strict=True)
-            ]
-        )
+        self._closed = False
         self.rng_gnss = [stream(s.scenario.seed, "gnss") for s in scenarios]
         self.gnss = [
             sensing.Gnss.start(sc.sensing.gnss, state.pos[a:b], g)
@@ -482,24 +440,7 @@ class Comms:
         return out
 
     def _network(self, t: float, pos: FloatArray, tx: Transmissions) -> Deliveries:
-        T0 = self.sc.timing.T0_s
-        if self.batch is not None:
-            return self.batch.step(t, T0, pos, tx)
-        if self.R == 1:
-            return self.backends[0].step(t, T0, pos, tx)
-        out = []
-        for r, part in enumerate(split_tx(tx, self.rep, self.off, self.R)):
-            a, b = self.off[r], self.off[r + 1]
-            dl = self.backends[r].step(t, T0, pos[a:b], part)
-            out.append(Deliveries(dl.msg_id, dl.dst + a, dl.t_arrive, dl.hop_src + a, dl.rss_dbm))
-        return Deliveries(
-            *(
-                np.concatenate(c)
-                for c in zip(
-                    *((d.msg_id, d.dst, d.t_arrive, d.hop_src, d.rss_dbm) for d in out), strict=True
-                )
-            )
-        )
+        return self.net.step(t, self.sc.timing.T0_s, pos, tx)
 
     def _pings(self, t: float, pay: dict[str, NDArray[np.generic]]) -> list[Transmissions]:
         assert self.ping is not None
@@ -548,7 +489,7 @@ class Comms:
                 "delay_p95_s": float(np.percentile(delays, 95)) if len(delays) else None,
             }
         a, b = self.off[r], self.off[r + 1]
-        stats = self.batch.stats_of(r) if self.batch is not None else self.backends[r].stats()
+        stats = self.net.stats_of(r)
         out: dict[str, Any] = {
             "ACM": control / duration_s if duration_s > 0 else 0.0,
             "control_messages": control,
@@ -568,10 +509,10 @@ class Comms:
         return out
 
     def close(self) -> None:
-        if self.batch is not None:
-            self.batch.close()
-        for b in self.backends:
-            b.close()
+        """Release the network backend (once)."""
+        if not self._closed:
+            self._closed = True
+            self.net.close()
 
 
 def _drop_self(tx: Transmissions) -> Transmissions:

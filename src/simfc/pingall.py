@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from simfc.batch import BatchLayout
 from simfc.scenario import PingAllSection
 
 FloatArray = NDArray[np.float64]
@@ -95,8 +96,8 @@ class PingAll:
     ) -> PingAll:
         """PingAll in several runs at once: pings never cross from one run to another."""
         parts = [cls._pairs(section, n, g) for n, g in zip(sizes, rngs, strict=True)]
-        off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        counts = np.asarray(sizes, dtype=np.int64)
+        layout = BatchLayout.of_sizes(sizes)
+        off, counts = layout.offsets, layout.sizes
         return cls(
             section=section,
             n=int(off[-1]),

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simfc import metrics as m
+from simfc.batch import BatchLayout
 from simfc.neighbors import nearest_distance
 from simfc.scenario import MetricsSection
 from simfc.swarm import Hierarchy, SwarmState
@@ -42,11 +43,10 @@ class Recorder:
         section: MetricsSection,
     ) -> None:
         self.hs = hierarchies
-        sizes = [h.n for h in hierarchies]
-        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        self.n = int(self.offsets[-1])
-        self.R = len(hierarchies)
-        self.replica_of = np.repeat(np.arange(self.R), sizes)
+        self.layout = BatchLayout.of(hierarchies)
+        self.offsets = self.layout.offsets
+        self.n = self.layout.n
+        self.R = self.layout.R
         self.r1, self.r2, self.T0 = r1, r2, T0
         self.metric_every = max(1, round(section.interval_s / T0))
         self.record_every = max(1, round(section.record_interval_s / T0))
@@ -92,13 +92,13 @@ class Recorder:
             self.outside += (d < self.r1) | (d > self.r2)
             self.checked += 1
         if len(pair_d):
-            np.minimum.at(self.close_min, self.replica_of[pair_i], pair_d)
+            np.minimum.at(self.close_min, self.layout.run[pair_i], pair_d)
             hit = pair_d < self.r1
             if np.any(hit):
                 self.collision_keys.append(pair_i[hit] * self.n + pair_j[hit])
         if step % self.metric_every == 0:
             self.d_samples.append(d)
-            self.order.append(m.order_parameters(state.vel, self.replica_of, self.R))
+            self.order.append(m.order_parameters(state.vel, self.layout.run, self.R))
         if step % self.conn_every == 0:
             for r, h in enumerate(self.hs):
                 if h.n <= self.conn_max:

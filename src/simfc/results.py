@@ -23,7 +23,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from simfc.scenario import dump_toml
-from simfc.simulation import RunResult
+from simfc.summary import RunResult
 
 TRAJECTORY_COLUMNS = ("t", "id", "x", "y", "z", "vx", "vy", "vz")
 

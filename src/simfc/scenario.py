@@ -14,7 +14,6 @@ Units are SI throughout and carried in the key names (``r1_m``, ``T0_s``, ``v_ma
 
 from __future__ import annotations
 
-import math
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -536,17 +535,3 @@ def dump_toml(scenario: Scenario) -> str:
     """The fully resolved scenario as TOML; :func:`validate` of it gives the same scenario."""
     data = scenario.model_dump(mode="json", exclude_none=True)
     return tomli_w.dumps(data)
-
-
-def root_duration_s(scenario: Scenario) -> float:
-    """The run's duration: ``scenario.duration_s`` or the time the root's path takes."""
-    if scenario.scenario.duration_s is not None:
-        return scenario.scenario.duration_s
-    from simfc.trajectory import build as build_trajectory
-
-    return build_trajectory(scenario.trajectory).duration_s
-
-
-def steps(scenario: Scenario) -> int:
-    """Number of control periods T0 in the run."""
-    return max(1, math.ceil(root_duration_s(scenario) / scenario.timing.T0_s - 1e-9))

@@ -352,7 +352,7 @@ def sweep_command() -> list[str]:
 
     if "sweep" in getattr(cli, "COMMANDS", {}):
         return [sys.executable, "-m", "simfc.cli", "sweep"]
-    return [sys.executable, "-m", "simfc.experiments.cli_sweep"]
+    return [sys.executable, "-m", "simfc", "sweep"]
 
 
 def run_cli(argv: list[str]) -> int:
@@ -360,7 +360,7 @@ def run_cli(argv: list[str]) -> int:
 
     if "sweep" in getattr(cli, "COMMANDS", {}):
         return cli.main(["sweep", *argv])
-    return cli_sweep.main(argv)
+    return cli.main(["sweep", *argv])
 
 
 def test_cli_runs_then_resumes(folder: Path, capsys: pytest.CaptureFixture[str]) -> None:

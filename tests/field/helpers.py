@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-CLI = [sys.executable, "-m", "simfc.field.cli"]
+CLI = [sys.executable, "-m", "simfc"]
 
 
 def _free(port: int, kind: int) -> bool:
@@ -34,7 +34,7 @@ def free_base(count: int, step: int, kind: int = socket.SOCK_STREAM, tries: int 
 def run_cli(
     *args: str, env: dict[str, str] | None = None, timeout: float = 120.0, cwd: Path | None = None
 ) -> subprocess.CompletedProcess[str]:
-    """Run ``python -m simfc.field.cli ARGS`` to the end (bounded by ``timeout`` s)."""
+    """Run ``python -m simfc ARGS`` to the end (bounded by ``timeout`` s)."""
     return subprocess.run(
         [*CLI, *args],
         capture_output=True,

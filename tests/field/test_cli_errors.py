@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from simfc.field.cli import main
+from simfc.cli import main
 
 from .helpers import free_base, run_cli
 

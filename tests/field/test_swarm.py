@@ -21,7 +21,7 @@ import pytest
 
 from simfc import scenario
 from simfc.field.flightlog import read_agent_log
-from simfc.simulation import build_world
+from simfc.world import build_world
 
 from .helpers import CLI, free_base, run_cli
 

@@ -254,8 +254,8 @@ def test_the_registry_finds_batch_factories() -> None:
         network.register("lone-test", lone, many=ideal_factory_many)
         assert network.get_many("lone-test") is ideal_factory_many
     finally:
-        network._REGISTRY.pop("lone-test", None)
-        network._MANY.pop("lone-test", None)
+        network.registry._REGISTRY.pop("lone-test", None)
+        network.registry._MANY.pop("lone-test", None)
 
 
 def test_the_factory_is_a_batch_of_one() -> None:
@@ -306,8 +306,8 @@ def test_a_simulated_batch_with_the_channel_is_bit_identical_to_its_runs_alone(
         together = simulate_batch(runs)
         assert built == [3]  # one backend for the three runs
     finally:
-        network._REGISTRY.pop("channel-counted", None)
-        network._MANY.pop("channel-counted", None)
+        network.registry._REGISTRY.pop("channel-counted", None)
+        network.registry._MANY.pop("channel-counted", None)
     for a, b in zip(alone, together, strict=True):
         assert metrics_json(a.metrics) == metrics_json(b.metrics)
         for k, col in a.trajectory.items():

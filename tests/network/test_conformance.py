@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from .conformance import check_backend
+from simfc.network import check_backend
 
 
 @pytest.mark.parametrize("name", ["ideal", "channel"])

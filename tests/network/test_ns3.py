@@ -20,13 +20,12 @@ import pytest
 from simfc import network
 from simfc import scenario as sc
 from simfc.errors import InputError
+from simfc.network import check_backend
 from simfc.network.base import Deliveries, MsgKind, Transmissions
 from simfc.network.propagation import rss_dbm
 from simfc.network.topology import RadioTopology
-from simfc.simulation import build_world, initial_state
 from simfc.swarm import Hierarchy, build_hierarchy
-
-from .conformance import check_backend
+from simfc.world import build_world, initial_state
 
 pytestmark = pytest.mark.ns3
 
@@ -415,7 +414,7 @@ SCRIPT = textwrap.dedent(
     from simfc import scenario as sc
     from simfc.network import get
     from simfc.network.base import Transmissions
-    from simfc.simulation import build_world, initial_state
+    from simfc.world import build_world, initial_state
 
     s = sc.load("line")
     w = build_world(s)
@@ -504,7 +503,7 @@ def test_without_ns3_the_backend_is_a_one_line_install_hint(
             raise ModuleNotFoundError("No module named 'ns3'", name="ns3")
         return real(name, package)
 
-    monkeypatch.setitem(network._REGISTRY, "ns3", "simfc.network.ns3:factory")
+    monkeypatch.setitem(network.registry._REGISTRY, "ns3", "simfc.network.ns3:factory")
     monkeypatch.setattr(importlib, "import_module", fake)
     with pytest.raises(InputError) as err:
         network.get("ns3")
@@ -514,7 +513,7 @@ def test_without_ns3_the_backend_is_a_one_line_install_hint(
 
 
 def test_the_module_itself_refuses_to_load_without_ns3(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setitem(network._REGISTRY, "ns3", "simfc.network.ns3:factory")
+    monkeypatch.setitem(network.registry._REGISTRY, "ns3", "simfc.network.ns3:factory")
     monkeypatch.delitem(sys.modules, "simfc.network.ns3", raising=False)
     monkeypatch.setitem(sys.modules, "ns3", None)  # as if not installed
     with pytest.raises(InputError, match=r"pip install 'simfc\[ns3\]'"):

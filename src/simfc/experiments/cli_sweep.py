@@ -5,14 +5,13 @@ it. Exit status: 0 when every run finished ``done``; 1 when some failed or were 
 resumes, and ``--retry-failed`` runs the failed ones again); 2 on bad input, before anything
 runs; 130 when interrupted (the finished runs stay in the ledger).
 
-``python -m simfc.experiments.cli_sweep ARGS`` is the same as ``simfc sweep ARGS``.
+``python -m simfc sweep ARGS`` is the same as ``simfc sweep ARGS``.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -88,14 +87,3 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             if err is not None:
                 print(f"  failed {key}: {err}", file=sys.stderr)
     return EXIT_FAILED if failed or lost else 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m simfc.experiments.cli_sweep SWEEP --out DIR ...``: ``simfc sweep ...``."""
-    from simfc.cli import main as simfc_main
-
-    return simfc_main(["sweep", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())

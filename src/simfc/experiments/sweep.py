@@ -398,9 +398,9 @@ def _batches(todo: list[RunItem], batch_size: int, workers: int) -> list[list[in
     finely enough to keep every worker busy, the costliest first (longest-first scheduling)."""
     if batch_size <= 1:
         return [[i] for i in range(len(todo))]
-    from simfc.scenario import steps
     from simfc.simulation import batch_groups
     from simfc.swarm import build_hierarchy
+    from simfc.world import steps
 
     groups = batch_groups([it.scenario for it in todo])
     size = max(1, min(batch_size, -(-len(todo) // max(1, 2 * workers))))

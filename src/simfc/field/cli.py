@@ -2,7 +2,7 @@
 
 :func:`add_field_commands` adds them to the ``simfc`` command's subparsers and
 :data:`FIELD_COMMANDS` maps each name to its ``cmd_*`` function (``args -> exit status``).
-``python -m simfc.field.cli ...`` runs them with a parser of their own (``swarm up`` starts
+``python -m simfc ...`` runs them as ``simfc`` does (``swarm up`` starts
 its processes that way). Every input check happens before any I/O: bad input is an
 :class:`~simfc.errors.InputError`, one line and exit status 2.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -145,7 +145,7 @@ def add_field_commands(subparsers: Any) -> None:
 
 def _scenario(spec: str, overrides: list[str]) -> Any:
     from simfc import scenario
-    from simfc.simulation import build_world
+    from simfc.world import build_world
 
     sc = scenario.load(spec, overrides)
     build_world(sc)
@@ -157,8 +157,7 @@ def cmd_agent(args: argparse.Namespace) -> int:
     from simfc.field.radio import RadioSpec, load_peers
     from simfc.field.vehicle import parse_endpoint
     from simfc.field.wire import load_key
-    from simfc.scenario import root_duration_s
-    from simfc.simulation import build_world
+    from simfc.world import build_world, run_duration_s
 
     sc = _scenario(args.scenario, args.overrides)
     h = build_world(sc).hierarchy
@@ -182,7 +181,7 @@ def cmd_agent(args: argparse.Namespace) -> int:
         ref=ref,
         log_path=args.log,
         status_path=args.status,
-        duration_s=args.duration or root_duration_s(sc),
+        duration_s=args.duration or run_duration_s(sc),
         connect_timeout_s=args.connect_timeout,
         link_timeout_s=args.link_timeout,
         arm_timeout_s=args.arm_timeout,
@@ -200,7 +199,7 @@ def cmd_vehicle_sim(args: argparse.Namespace) -> int:
     import signal
 
     from simfc.field.vehicle_sim import VehicleServer, VehicleSim
-    from simfc.simulation import build_world
+    from simfc.world import build_world
 
     sc = _scenario(args.scenario, args.overrides)
     index = build_world(sc).hierarchy.index(args.uav_id)
@@ -235,7 +234,7 @@ def cmd_vehicle_sim(args: argparse.Namespace) -> int:
 
 def cmd_swarm(args: argparse.Namespace) -> int:
     from simfc.field import swarm_up
-    from simfc.scenario import root_duration_s
+    from simfc.world import run_duration_s
 
     if args.swarm_command == "down":
         run_dir = args.run_dir or _latest_run()
@@ -274,7 +273,7 @@ def cmd_swarm(args: argparse.Namespace) -> int:
         radio=args.radio,
         radio_host=r_host,
         radio_port=int(r_port),
-        duration_s=args.duration or root_duration_s(sc),
+        duration_s=args.duration or run_duration_s(sc),
         speed=args.speed,
         ekf_settle_s=args.ekf_settle,
         key_file=args.key_file.resolve() if args.key_file else None,
@@ -333,18 +332,3 @@ FIELD_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "swarm": cmd_swarm,
     "metrics": cmd_metrics,
 }
-
-
-# --------------------------------------------------------------------------- standalone
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m simfc.field.cli ARGS``: the same as ``simfc ARGS`` (``swarm up`` starts
-    its agents and vehicle-sims this way)."""
-    from simfc.cli import main as simfc_main
-
-    return simfc_main(sys.argv[1:] if argv is None else list(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

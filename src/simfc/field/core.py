@@ -9,7 +9,7 @@ simulator's :class:`~simfc.comms.Comms` and run loop use, with the same function
    :func:`~simfc.sensing.update_neighbors` for the rest; PingAll requests and replies);
 2. :func:`~simfc.sensing.realistic_observation` builds the controller's input;
 3. the registered controller (``controllers.get(name)``) gives the target velocity, for the
-   UAV's row of the Observation; the root flies :func:`~simfc.simulation.root_command`;
+   UAV's row of the Observation; the root flies :func:`~simfc.world.root_command`;
 4. :func:`~simfc.protocol.leader_step` and :func:`~simfc.protocol.follower_step` (one row)
    say which messages are due: STATUS to its followers, LOCATION to each node of its threat
    set, BEACON to its cluster, PingAll requests and replies.
@@ -35,8 +35,8 @@ from simfc.network.topology import RadioTopology
 from simfc.pingall import PingAll
 from simfc.rng import stream
 from simfc.scenario import Scenario
-from simfc.simulation import World, build_world, root_command
 from simfc.swarm import SwarmState
+from simfc.world import World, build_world, root_command
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -19,7 +19,7 @@ times (and run at a speed-up) line up. :func:`write_flight` stores the result as
 ``flight.parquet`` (columns ``t, id, x, y, z, vx, vy, vz, phase``; the scenario, reference,
 events and counters in its metadata) and :func:`flight_metrics` gives the ``metrics.json`` of
 a simulation from it: the samples resampled on the control period, fed to the simulator's
-:class:`~simfc.recorder.Recorder` and :func:`~simfc.simulation.summarize`.
+:class:`~simfc.recorder.Recorder` and :func:`~simfc.summary.summarize`.
 """
 
 from __future__ import annotations
@@ -43,8 +43,9 @@ from simfc.neighbors import NeighborList, pair_offsets
 from simfc.recorder import Recorder
 from simfc.results import atomic_file
 from simfc.scenario import Scenario
-from simfc.simulation import build_world, summarize
+from simfc.summary import summarize
 from simfc.swarm import SwarmState
+from simfc.world import build_world
 
 FloatArray = NDArray[np.float64]
 SAMPLE_KEYS = ("t", "wall", "x", "y", "z", "vx", "vy", "vz")

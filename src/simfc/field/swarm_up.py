@@ -38,7 +38,7 @@ from simfc.field.flightlog import flight_metrics, read_run, read_status, write_f
 from simfc.field.frames import Reference
 from simfc.field.wire import new_key_hex
 from simfc.scenario import Scenario
-from simfc.simulation import build_world
+from simfc.world import build_world
 
 LAND_GRACE_S = 60.0
 PORT_STEP = 10
@@ -109,7 +109,7 @@ class Swarm:
 
 
 def _python_module() -> list[str]:
-    return [sys.executable, "-m", "simfc.field.cli"]
+    return [sys.executable, "-m", "simfc"]
 
 
 def prepare(cfg: SwarmConfig) -> dict[str, Path]:

@@ -47,7 +47,7 @@ from simfc.field import vehicle as v
 from simfc.field.frames import Reference, enu_to_geodetic, ned_to_enu
 from simfc.rng import stream
 from simfc.scenario import Scenario
-from simfc.simulation import build_world, initial_state
+from simfc.world import build_world, initial_state
 
 GUIDED_TIMEOUT_S = 3.0
 DISARM_DELAY_S = 10.0

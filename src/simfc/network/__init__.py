@@ -3,127 +3,51 @@
 Each entry is a ``"module:factory"`` string imported on first use, so ``import simfc`` never
 imports ns-3. A factory is ``factory(scenario, hierarchy, rng) -> NetworkBackend``.
 
-A backend module may also offer ``factory_many(scenarios, hierarchies, rngs) -> BatchNetwork``:
-one instance for a batch of independent runs, with UAV indices global over the batch (run ``r``
-owns the UAVs from the sum of the earlier runs' sizes). :func:`get_many` finds it (None when
-the backend has none; the batch then gets one instance per run).
+The run loop sees one interface, :class:`BatchNetwork` (global UAV indices over a batch of
+runs, :mod:`simfc.batch`), opened by :func:`open_batch`: a backend module's own
+``factory_many(scenarios, hierarchies, rngs)`` when it offers one (:func:`get_many`), else one
+instance per run behind an adapter (:class:`~simfc.network.adapter.PerRun`). A backend that
+holds process-wide state (ns-3) says so in its registry entry (``alone=True``) and always runs
+in a batch of one (:func:`runs_alone`).
+
+Third-party backends register by name with :func:`register` or through the entry-point group
+``simfc.network_backends`` (an entry ``name = "module:factory"``), so pool and Dask workers
+find them too. :func:`check_backend` is the conformance check the project's tests run on every
+backend.
 """
 
 from __future__ import annotations
 
-import importlib
-from collections.abc import Callable
-from typing import Any, Protocol
+from collections.abc import Sequence
 
-from simfc.errors import InputError
-from simfc.network.base import (
-    CONTROL_KINDS,
-    Deliveries,
-    FloatArray,
-    MsgKind,
-    NetworkBackend,
-    Transmissions,
+from simfc.network.base import CONTROL_KINDS, Deliveries, MsgKind, NetworkBackend, Transmissions
+from simfc.network.checker import check_backend
+from simfc.network.registry import (
+    ENTRY_POINT_GROUP,
+    BatchNetwork,
+    check,
+    get,
+    get_many,
+    names,
+    open_batch,
+    register,
+    runs_alone,
 )
-
-
-class BatchNetwork(Protocol):
-    """A backend carrying a batch of independent runs at once (global UAV indices)."""
-
-    def step(self, t: float, dt: float, pos: FloatArray, tx: Transmissions) -> Deliveries:
-        """As :meth:`NetworkBackend.step`, for every run's UAVs and messages."""
-        ...
-
-    def stats_of(self, r: int) -> dict[str, Any]:
-        """Run ``r``'s counters: those a single instance carrying run ``r`` alone reports."""
-        ...
-
-    def close(self) -> None: ...
-
-
-Factory = Callable[..., NetworkBackend]
-ManyFactory = Callable[..., BatchNetwork]
-
-_REGISTRY: dict[str, str | Factory] = {
-    "ideal": "simfc.network.ideal:factory",
-    "channel": "simfc.network.channel:factory",
-    "ns3": "simfc.network.ns3:factory",
-}
-
-_EXTRAS = {"ns3": "pip install 'simfc[ns3]'"}
-
-# where a string entry came from, to find the module's ``factory_many``; explicit batch factories
-_MODULES: dict[str, str] = {}
-_MANY: dict[str, ManyFactory] = {}
-
-
-def register(name: str, entry: str | Factory, many: ManyFactory | None = None) -> None:
-    """Register a backend factory under ``name`` (``many``: its batch factory, if any; a
-    ``"module:factory"`` entry's module may offer one as ``factory_many`` instead)."""
-    _REGISTRY[name] = entry
-    _MODULES.pop(name, None)
-    _MANY.pop(name, None)
-    if many is not None:
-        _MANY[name] = many
-
-
-def names() -> list[str]:
-    return sorted(_REGISTRY)
-
-
-def check(name: str) -> None:
-    """Raise :class:`InputError` if ``name`` is not a registered backend."""
-    if name not in _REGISTRY:
-        raise InputError(
-            "network.backend", f"unknown backend {name!r} (valid: {', '.join(names())})"
-        )
-
-
-def get(name: str) -> Factory:
-    """The factory of backend ``name``; a missing optional dependency is a one-line error."""
-    check(name)
-    entry = _REGISTRY[name]
-    if isinstance(entry, str):
-        module, _, attr = entry.partition(":")
-        try:
-            mod: Any = importlib.import_module(module)
-        except ImportError as exc:
-            hint = _EXTRAS.get(name)
-            if hint is None:
-                raise
-            raise InputError(
-                "network.backend",
-                f"the {name!r} backend needs an optional "
-                f"dependency ({exc.name or exc}); install it with: {hint}",
-            ) from None
-        entry = getattr(mod, attr)
-        _REGISTRY[name] = entry
-        _MODULES[name] = module
-    return entry
-
-
-def get_many(name: str) -> ManyFactory | None:
-    """The batch factory of backend ``name``: its module's ``factory_many``, or the one given
-    to :func:`register`; None when it has none."""
-    get(name)
-    if name in _MANY:
-        return _MANY[name]
-    module = _MODULES.get(name)
-    if module is None:
-        return None
-    many: ManyFactory | None = getattr(importlib.import_module(module), "factory_many", None)
-    return many
-
 
 __all__ = [
     "CONTROL_KINDS",
+    "ENTRY_POINT_GROUP",
     "BatchNetwork",
     "Deliveries",
     "MsgKind",
     "NetworkBackend",
     "Transmissions",
     "check",
+    "check_backend",
     "get",
     "get_many",
     "names",
+    "open_batch",
     "register",
+    "runs_alone",
 ]

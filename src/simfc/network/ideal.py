@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from simfc.batch import BatchLayout
 from simfc.network.base import Deliveries, FloatArray, Transmissions
 from simfc.network.propagation import rss_dbm
 from simfc.network.topology import RadioTopology
@@ -33,9 +34,8 @@ class IdealNetwork:
         hierarchies: Sequence[Hierarchy],
         rngs: Sequence[np.random.Generator],
     ):
-        sizes = [h.n for h in hierarchies]
-        self.off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        self.rep = np.repeat(np.arange(len(sizes), dtype=np.int64), sizes)
+        layout = BatchLayout.of(hierarchies)
+        self.off, self.run = layout.offsets, layout.run
         self.parts = [
             RadioTopology.build(h, s.network.channel)
             for s, h in zip(scenarios, hierarchies, strict=True)
@@ -45,7 +45,7 @@ class IdealNetwork:
         if any(s.sensing.rss != self.rss for s in scenarios[1:]):
             raise ValueError("the runs of one ideal backend must share [sensing.rss]")
         self.rngs = list(rngs)
-        self.delivered = np.zeros(len(sizes), dtype=np.int64)
+        self.delivered = np.zeros(layout.R, dtype=np.int64)
 
     def step(self, t: float, dt: float, pos: FloatArray, tx: Transmissions) -> Deliveries:
         if not len(tx.rx_msg):
@@ -56,7 +56,7 @@ class IdealNetwork:
         both = self.backbone[src] & self.backbone[dst]  # the one-hop link's band
         A = np.where(both, self.rss.A_2g4_dbm, self.rss.A_5g_dbm)
         rss = rss_dbm(d, A, self.rss.q)
-        rep = self.rep[dst]
+        rep = self.run[dst]
         R = len(self.rngs)
         if self.rss.shadowing_sigma_db > 0:
             if R == 1:

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from simfc.batch import combined_hierarchy
 from simfc.network.base import Deliveries, FloatArray, IntArray, Transmissions
 from simfc.network.channel.frames import FrameSource
 from simfc.network.channel.mac import (
@@ -30,7 +31,7 @@ from simfc.network.channel.mac import (
 )
 from simfc.network.channel.phy import AirTable, BoolArray, Phy
 from simfc.network.channel.radio import Radio, Rx
-from simfc.network.channel.replicas import Layout, Streams, combined_hierarchy
+from simfc.network.channel.replicas import Layout, Streams
 from simfc.network.channel.routes import RouteCache
 from simfc.network.channel.stats import Counters
 from simfc.network.channel.tables import (

@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from simfc.batch import BatchLayout
 from simfc.network.base import FloatArray, IntArray
 from simfc.network.routing import expand
-from simfc.swarm import Hierarchy
 
 Draw = tuple[str, list[int], int]  # ("integers" | "random" | "normal", count per run, high)
 _EMPTY: dict[str, NDArray[np.generic]] = {
@@ -56,12 +56,11 @@ class Layout:
 
     @classmethod
     def build(cls, sizes: Sequence[int], n_chan: int) -> Layout:
-        off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        rep = np.repeat(np.arange(len(sizes), dtype=np.int64), sizes)
+        layout = BatchLayout.of_sizes(sizes)
         return cls(
-            off=off,
-            rep=rep,
-            loc=np.arange(int(off[-1]), dtype=np.int64) - off[rep],
+            off=layout.offsets,
+            rep=layout.run,
+            loc=layout.local,
             n_max=max(sizes),
             n_chan=n_chan,
             R=len(sizes),
@@ -227,16 +226,3 @@ def per_run_max_accumulate(x: FloatArray, s: Segments | None) -> FloatArray:
         return np.maximum.accumulate(x)
     out: FloatArray = np.maximum.accumulate(s.grid(x, -np.inf), axis=1)[s.seg, s.pos]
     return out
-
-
-def combined_hierarchy(hs: Sequence[Hierarchy]) -> tuple[Hierarchy, IntArray]:
-    """One hierarchy of disjoint trees (global indices) and the UAV offset of each run."""
-    off = np.concatenate([[0], np.cumsum([h.n for h in hs])]).astype(np.int64)
-    if len(hs) == 1:
-        return hs[0], off
-    parent = np.concatenate(
-        [np.where(h.parent >= 0, h.parent + o, -1) for h, o in zip(hs, off, strict=False)]
-    )
-    layer = np.concatenate([h.layer for h in hs])
-    ids = tuple(i for h in hs for i in h.ids)
-    return Hierarchy(ids=ids, parent=parent, layer=layer, root=int(hs[0].root)), off

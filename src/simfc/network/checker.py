@@ -1,5 +1,7 @@
-"""Invariants every network backend must meet, for any registered backend (``ideal``,
-``channel``, ``ns3``, ...): the network analogue of Gymnasium's ``check_env``.
+"""The backend checker: invariants every network backend must meet, for any registered backend
+(``ideal``, ``channel``, ``ns3``, a plugin's): the network analogue of Gymnasium's
+``check_env``. Public as :func:`simfc.network.check_backend`; the project's tests run it on
+every built-in backend.
 
 ``check_backend(name)`` builds a small scenario from the built-in ``line`` scenario (9 UAVs, two
 layers), flies it east at 10 m/s with the followers swaying, and offers every kind of traffic
@@ -26,7 +28,8 @@ from typing import Any
 import numpy as np
 
 from simfc import scenario as sc
-from simfc.network import Deliveries, MsgKind, Transmissions, get
+from simfc.network.base import Deliveries, MsgKind, Transmissions
+from simfc.network.registry import get
 from simfc.swarm import build_hierarchy, initial_positions
 
 PERIOD_S = 0.1

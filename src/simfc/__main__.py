@@ -1,0 +1,7 @@
+"""``python -m simfc ARGS``: the same as the ``simfc`` command."""
+
+import sys
+
+from simfc.cli import main
+
+sys.exit(main())

@@ -1,0 +1,128 @@
+"""The world of a run: what stays fixed from the first control period to the last.
+
+:func:`build_world` checks and assembles a scenario's hierarchy, root trajectory, controller
+parameters and index arrays once; :func:`initial_state` places the swarm at its start
+formation; :func:`root_command` is the root's velocity command (it flies its trajectory). The
+run loop (:mod:`simfc.loop`) and a field agent (:mod:`simfc.field.core`) both start from here,
+so neither needs the other. Run length and step count are computed here too, from the built
+trajectory, not in the schema.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from simfc import controllers, network
+from simfc import trajectory as traj
+from simfc.controllers.base import FlockingParams
+from simfc.rng import stream
+from simfc.scenario import Scenario
+from simfc.swarm import Hierarchy, SwarmState, build_hierarchy, initial_positions, layer_altitudes
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class World:
+    """What stays fixed through a run: hierarchy, trajectory, parameters, index arrays."""
+
+    scenario: Scenario
+    hierarchy: Hierarchy
+    trajectory: traj.Trajectory
+    params: FlockingParams
+    leader: IntArray
+    has_leader: NDArray[np.bool_]
+    z_ref: FloatArray
+    duration_s: float
+    steps: int
+
+    @property
+    def T0(self) -> float:
+        return self.scenario.timing.T0_s
+
+
+def run_duration_s(scenario: Scenario, trajectory: traj.Trajectory | None = None) -> float:
+    """The run's duration: ``scenario.duration_s`` or the time the root's path takes."""
+    if scenario.scenario.duration_s is not None:
+        return scenario.scenario.duration_s
+    tr = trajectory if trajectory is not None else traj.build(scenario.trajectory)
+    return tr.duration_s
+
+
+def step_count(duration_s: float, T0_s: float) -> int:
+    """Number of control periods ``T0_s`` in a run of ``duration_s`` (at least one)."""
+    return max(1, math.ceil(duration_s / T0_s - 1e-9))
+
+
+def steps(scenario: Scenario) -> int:
+    """Number of control periods T0 in the run."""
+    return step_count(run_duration_s(scenario), scenario.timing.T0_s)
+
+
+def build_world(scenario: Scenario) -> World:
+    """Check and assemble everything a run needs (raises :class:`InputError` on bad input)."""
+    controllers.spec(scenario.flocking.controller)  # unknown names fail here, early
+    network.check(scenario.network.backend)
+    h = build_hierarchy(scenario.swarm)
+    tr = traj.build(scenario.trajectory)
+    duration = run_duration_s(scenario, tr)
+    alt = layer_altitudes(scenario.swarm, h.depth)
+    return World(
+        scenario=scenario,
+        hierarchy=h,
+        trajectory=tr,
+        params=FlockingParams.from_section(scenario.flocking),
+        leader=h.leader_of(),
+        has_leader=h.parent >= 0,
+        z_ref=alt[h.layer - 1],
+        duration_s=duration,
+        steps=step_count(duration, scenario.timing.T0_s),
+    )
+
+
+def initial_state(world: World) -> SwarmState:
+    """Everyone at the formation's start, flying the root's initial velocity (Table 1)."""
+    s0 = world.trajectory.sample(0.0)
+    heading = math.atan2(s0.vel[0, 1], s0.vel[0, 0])
+    pos = initial_positions(
+        world.scenario.swarm,
+        world.hierarchy,
+        s0.pos[0],
+        heading,
+        world.params.r1,
+        stream(world.scenario.scenario.seed, "init"),
+    )
+    n = world.hierarchy.n
+    vel = np.zeros((n, 3))
+    vel[:, :2] = s0.vel[0]
+    return SwarmState(
+        t=0.0,
+        pos=pos,
+        vel=vel,
+        omega=np.full(n, float(s0.omega[0])),
+        energy=np.zeros(n),
+        distance=np.zeros(n),
+    )
+
+
+def root_command(world: World, state: SwarmState, t: float) -> FloatArray:
+    """The root's velocity command ``(3,)``: its trajectory's velocity plus path correction."""
+    s = world.trajectory.sample(t)
+    r = world.hierarchy.root
+    gain = world.scenario.flocking.root_gain_per_s
+    return root_commands(s.pos[:1], s.vel[:1], state.pos[[r]], gain)[0]
+
+
+def root_commands(
+    path_pos: FloatArray, path_vel: FloatArray, root_pos: FloatArray, gain_per_s: float
+) -> FloatArray:
+    """:func:`root_command` for the roots of a batch at once: ``(R, 3)`` from each root's path
+    point and velocity ``(R, 2)`` and its position ``(R, 3)``."""
+    cmd = np.zeros((len(root_pos), 3))
+    cmd[:, :2] = path_vel + gain_per_s * (path_pos - root_pos[:, :2])
+    return cmd
