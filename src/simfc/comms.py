@@ -1,11 +1,14 @@
-"""The communication side of the run loop: sensing, Algorithm 2, the network, PingAll.
+"""The simulator's communication side: GNSS, the knowledge and messaging cores, the network,
+PingAll, and the counters behind ACM and NLP.
 
 Each control period, at time t:
 
 1. :meth:`Comms.observe`: GNSS fixes are taken when due; the deliveries that arrived during the
-   previous period update each UAV's knowledge (RSS EWMA of every last-hop sender, leader status,
-   neighbour reports, pings); the knowledge becomes the controller's Observation.
-2. :meth:`Comms.send`: Algorithm 2 decides who sends what now; the messages go to the network
+   previous period go through the knowledge core (:func:`simfc.knowledge.take_in`) and PingAll;
+   the knowledge becomes the controller's Observation (:func:`simfc.knowledge.observe`),
+   returned with the own position estimates and the threat sets as a :class:`Sensed`.
+2. :meth:`Comms.send`: the messaging core (:mod:`simfc.messaging`, Algorithm 2 or a baseline's
+   pattern) addresses this period's messages from that :class:`Sensed`; they go to the network
    backend, which returns what arrives during ``[t, t + T0)``, to be used at ``t + T0``.
 
 So a controller never acts on a message before it could have arrived. With ``sensing.mode =
@@ -25,12 +28,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from simfc import messages, network, protocol, sensing
+from simfc import knowledge, messages, messaging, network, protocol, sensing
 from simfc.batch import BatchLayout, combined_hierarchy
 from simfc.controllers import ControllerSpec
-from simfc.controllers.base import FlockingParams, Observation
+from simfc.controllers.base import Observation
 from simfc.messages import MessageStore
-from simfc.neighbors import directed
 from simfc.network.base import CONTROL_KINDS, Deliveries, MsgKind, Transmissions
 from simfc.network.topology import RadioTopology
 from simfc.pingall import PingAll
@@ -42,16 +44,16 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
-STATE_KINDS = (int(MsgKind.STATUS), int(MsgKind.LOCATION), int(MsgKind.BEACON))
-
 
 @dataclass(frozen=True)
-class Periods:
-    """Per-UAV protocol periods (s), for a batch whose runs differ in timing."""
+class Sensed:
+    """What :meth:`Comms.observe` hands on: the Observation, each UAV's own position estimate
+    ``(n, 3)`` and the threat-set pairs ``(i, j)`` (where its location messages go)."""
 
-    T1_s: FloatArray
-    T21_s: FloatArray
-    T22_s: FloatArray
+    observation: Observation
+    own_est: FloatArray
+    threat_i: IntArray
+    threat_j: IntArray
 
 
 class Comms:
@@ -94,14 +96,19 @@ class Comms:
             sensing.Gnss.start(sc.sensing.gnss, state.pos[a:b], g)
             for a, b, g in zip(self.off[:-1], self.off[1:], self.rng_gnss, strict=True)
         ]
-        # the formation is set up on the ground: every UAV starts knowing its leader's state
-        self.kn = sensing.initial_leader_knowledge(sensing.Knowledge.empty(n), state, self.leader)
         self.store = MessageStore()
-        self.periods = Periods(
-            T1_s=np.repeat([s.timing.T1_s for s in scenarios], sizes),
-            T21_s=np.repeat([s.timing.T21_s for s in scenarios], sizes),
-            T22_s=np.repeat([s.timing.T22_s for s in scenarios], sizes),
+        lay = self.layout
+        self.periods = messaging.Periods(
+            T1_s=lay.per_run([s.timing.T1_s for s in scenarios]),
+            T21_s=lay.per_run([s.timing.T21_s for s in scenarios]),
+            T22_s=lay.per_run([s.timing.T22_s for s in scenarios]),
         )
+        timeout = np.asarray(knowledge.neighbor_timeout_s(sc, self.periods.T1_s))
+        self.rules = knowledge.Rules.build(sc, self.h, self.topo, spec, timeout)
+        self.addressing = messaging.Addressing.build(self.h, self.topo, spec.neighbors)
+        self.policy = messaging.policy(spec.messaging)
+        # the formation is set up on the ground: every UAV starts knowing its leader's state
+        self.kn = knowledge.start(self.rules, state)
         speed = np.hypot(state.vel[:, 0], state.vel[:, 1])
         parts = [
             protocol.init(
@@ -114,10 +121,7 @@ class Comms:
             )
             for s, a, b in zip(scenarios, self.off[:-1], self.off[1:], strict=True)
         ]
-        self.proto = protocol.concat(parts)
-        if spec.messaging == "broadcast":
-            # the overhead-blind pattern of [24]: every UAV on the same fixed period from take-off
-            self.proto = replace(self.proto, location_due=np.zeros(n))
+        self.proto = self.policy.start(protocol.concat(parts))
         self.ping = (
             PingAll.start_many(
                 sc.pingall, sizes, [stream(s.scenario.seed, "ping") for s in scenarios]
@@ -128,10 +132,6 @@ class Comms:
         self.jitter_s = sc.network.send_jitter_s
         self._host = [stream(s.scenario.seed, "host") for s in scenarios]
         self.pending = Deliveries()
-        self.radius = spec.neighbor_radius(FlockingParams.from_section(sc.flocking))
-        self.threat_i = np.zeros(0, dtype=np.int64)
-        self.threat_j = np.zeros(0, dtype=np.int64)
-        self.nb_timeout = 3.0 * np.maximum(self.periods.T1_s, sc.protocol.beacon_s)
         R = self.R
         self.age_sum = np.zeros(R)
         self.age_max = np.zeros(R)
@@ -147,14 +147,6 @@ class Comms:
             table[kind] += np.bincount(self.rep[uav], minlength=self.R)
 
     # ------------------------------------------------------------------ sensing
-
-    def _neighbor_ok(self, i: IntArray, j: IntArray) -> BoolArray:
-        """Pairs the controller may treat as neighbours (siblings or all, per controller)."""
-        if self.spec.neighbors == "all":
-            return i != j
-        if self.sc.flocking.threat_scope == "layer":
-            return (self.h.layer[i] == self.h.layer[j]) & (i != j)
-        return (self.h.parent[i] == self.h.parent[j]) & self.has_leader[i] & (i != j)
 
     def _tally(self) -> tuple[Deliveries, IntArray, FloatArray] | None:
         """Take the previous period's deliveries and count them: (deliveries, kinds, stamps)."""
@@ -182,14 +174,16 @@ class Comms:
         self._tally()
 
     def _absorb(self, t: float, own_est: FloatArray) -> None:
-        """Update knowledge with the deliveries of the previous period."""
+        """Take in the deliveries of the previous period: knowledge, then PingAll."""
         got = self._tally()
         if got is None:
             return
         dl, kind, sent_t = got
         src = self.store.lookup(dl.msg_id, "src").astype(np.int64)
         if not self.ideal:  # ideal sensing knows the truth: no knowledge to keep
-            self._learn(t, own_est, dl, kind, src, sent_t)
+            self.kn, _ = knowledge.take_in(
+                self.rules, self.kn, self._inbox(dl, kind, src, sent_t), own_est, t
+            )
         if self.ping is not None:
             req = kind == int(MsgKind.PING_REQUEST)
             if np.any(req):
@@ -199,49 +193,31 @@ class Comms:
                 ref = self.store.lookup(dl.msg_id[rep], "ref").astype(np.int64)
                 self.ping.replies_arrived(ref, dl.t_arrive[rep])
 
-    def _learn(
-        self,
-        t: float,
-        own_est: FloatArray,
-        dl: Deliveries,
-        kind: IntArray,
-        src: IntArray,
-        sent_t: FloatArray,
-    ) -> None:
-        """Knowledge from the period's deliveries: RSS of every last-hop sender, states."""
-        band = self.topo.link_band(dl.hop_src, dl.dst)
-        self.kn = sensing.update_rss(
-            self.kn,
-            dl.dst,
-            dl.hop_src,
-            dl.rss_dbm,
-            dl.t_arrive,
-            band,
-            self.sc.sensing.rss.ewma_weight,
+    def _inbox(
+        self, dl: Deliveries, kind: IntArray, src: IntArray, sent_t: FloatArray
+    ) -> knowledge.Inbox:
+        """The deliveries with their messages' contents (state columns only for states)."""
+        pos = np.zeros((dl.d, 3))
+        vel = np.zeros((dl.d, 3))
+        omega = np.zeros(dl.d)
+        st = np.flatnonzero(np.isin(kind, knowledge.STATE_KINDS))
+        if len(st):
+            ids = dl.msg_id[st]
+            pos[st] = self.store.lookup(ids, "pos")
+            vel[st] = self.store.lookup(ids, "vel")
+            omega[st] = self.store.lookup(ids, "omega")
+        return knowledge.Inbox(
+            dst=dl.dst,
+            src=src,
+            hop_src=dl.hop_src,
+            kind=kind,
+            t_arrive=dl.t_arrive,
+            t_sent=sent_t,
+            rss_dbm=dl.rss_dbm,
+            pos=pos,
+            vel=vel,
+            omega=omega,
         )
-        is_state = np.isin(kind, STATE_KINDS)
-        if np.any(is_state):
-            d_, s_ = dl.dst[is_state], src[is_state]
-            pos = self.store.lookup(dl.msg_id[is_state], "pos").astype(np.float64)
-            vel = self.store.lookup(dl.msg_id[is_state], "vel").astype(np.float64)
-            om = self.store.lookup(dl.msg_id[is_state], "omega").astype(np.float64)
-            st = sent_t[is_state]
-            self.kn, _ = sensing.absorb_states(
-                self.kn,
-                self.sc.sensing,
-                self.sc.flocking.r2_m,
-                self.leader,
-                self.has_leader,
-                d_,
-                s_,
-                own_est,
-                pos,
-                vel,
-                om,
-                st,
-                self.topo.link_band(s_, d_),
-                t,
-            )
 
     def _own_estimate(self, t: float, state: SwarmState) -> FloatArray:
         if self.ideal:
@@ -263,48 +239,32 @@ class Comms:
         pj: IntArray,
         off: FloatArray,
         d: FloatArray,
-    ) -> tuple[Observation, FloatArray]:
-        """The controller's input at ``t``, and each UAV's own position estimate.
+    ) -> Sensed:
+        """The controller's input at ``t``, the own position estimates and the threat sets.
 
         ``pi, pj, off, d``: the true neighbour pairs (i < j) closer than the neighbour list's
         cutoff, used by ideal sensing only.
         """
         own_est = self._own_estimate(t, state)
         self._absorb(t, own_est)
-        r1, r2 = self.sc.flocking.r1_m, self.sc.flocking.r2_m
         if self.ideal:
-            keep = self._neighbor_ok(pi, pj) & (d < self.radius)
-            i, j, poff = directed(pi, pj, off, keep)
-            obs = sensing.ideal_observation(state, self.leader, self.has_leader, i, j, poff, r1)
+            obs, j = knowledge.ideal_observe(self.rules, state, pi, pj, off, d)
         else:
-            if len(self.kn.key) and t % 1.0 < self.sc.timing.T0_s:
-                self.kn = self.kn.forget(t, 2.0 * self.nb_timeout[self.kn.key // self.n])
-            ki, kj = self.kn.key // self.n, self.kn.key % self.n
-            obs, j = sensing.realistic_observation(
-                self.kn,
-                self.sc.sensing,
-                r1,
-                r2,
-                t,
-                own_est,
-                state.vel,
-                self.has_leader,
-                self._neighbor_ok(ki, kj),
-                self.nb_timeout[ki],
-                self.radius,
-            )
-            f = self.has_leader
-            self.age_sum += np.bincount(
-                self.rep[f], weights=obs.leader_age[f], minlength=self.R
-            ) / np.maximum(np.bincount(self.rep[f], minlength=self.R), 1)
-            np.maximum.at(self.age_max, self.rep[f], obs.leader_age[f])
-            self.age_samples += 1
-            lost = f & ~obs.has_leader
-            self.holding += np.bincount(self.rep[lost], minlength=self.R)
-        # the threat set of each UAV, for its location messages
-        self.threat_i = obs.pair_i[obs.pair_threat]
-        self.threat_j = j[obs.pair_threat]
-        return obs, own_est
+            self.kn, obs, j = knowledge.observe(self.rules, self.kn, t, own_est, state.vel)
+            self._count_ages(obs)
+        ti, tj = knowledge.threat_pairs(obs, j)
+        return Sensed(observation=obs, own_est=own_est, threat_i=ti, threat_j=tj)
+
+    def _count_ages(self, obs: Observation) -> None:
+        """Age of the leader knowledge the followers act on (for metrics.json)."""
+        f = self.has_leader
+        self.age_sum += np.bincount(
+            self.rep[f], weights=obs.leader_age[f], minlength=self.R
+        ) / np.maximum(np.bincount(self.rep[f], minlength=self.R), 1)
+        np.maximum.at(self.age_max, self.rep[f], obs.leader_age[f])
+        self.age_samples += 1
+        lost = f & ~obs.has_leader
+        self.holding += np.bincount(self.rep[lost], minlength=self.R)
 
     # ------------------------------------------------------------------ sending
 
@@ -319,105 +279,46 @@ class Comms:
             "ref": np.full(self.n, -1, dtype=np.int64),
         }
 
-    def send(
-        self, t: float, state: SwarmState, own_est: FloatArray, pi: IntArray, pj: IntArray
-    ) -> None:
-        """Algorithm 2 at ``t``: build the period's messages and hand them to the network.
+    def send(self, t: float, state: SwarmState, sensed: Sensed, pi: IntArray, pj: IntArray) -> None:
+        """The messaging core at ``t``: build the period's messages, hand them to the network.
 
         ``pi, pj``: the true neighbour pairs closer than the neighbour list's cutoff: the UAVs
         whose frames a beacon or state broadcast is evaluated at.
         """
-        sc, topo = self.sc, self.topo
-        pay = self._payload(t, state, own_est)
-        parts: list[Transmissions] = []
+        sizes = {
+            MsgKind.STATUS: self.sc.protocol.status_bytes,
+            MsgKind.LOCATION: self.sc.protocol.location_bytes,
+            MsgKind.BEACON: self.sc.protocol.location_bytes,
+        }
+        pay = self._payload(t, state, sensed.own_est)
         speed = np.hypot(state.vel[:, 0], state.vel[:, 1])
-        same = topo.uplink_channel[pi] == topo.uplink_channel[pj]
-        if self.spec.neighbors == "siblings":
-            same &= self.h.parent[pi] == self.h.parent[pj]
-        ci = np.concatenate([pi[same], pj[same]])
-        cj = np.concatenate([pj[same], pi[same]])
-        bytes_ = sc.protocol
-        if self.spec.messaging == "simfc":
-            self.proto, status = protocol.leader_step(
-                self.periods, sc.protocol, self.proto, t, speed, state.omega
-            )
-            self.proto, loc, bea = protocol.follower_step(self.periods, sc.protocol, self.proto, t)
-            loc &= self.has_leader
-            bea &= self.has_leader
-            c = np.flatnonzero(self.has_leader & status[self.leader])
-            if len(c):
-                parts.append(
-                    messages.broadcasts(
-                        topo,
-                        self.store,
-                        t,
-                        MsgKind.STATUS,
-                        bytes_.status_bytes,
-                        self.h.parent[c],
-                        c,
-                        pay,
-                    )
+        self.proto, due = self.policy.step(
+            self.periods,
+            self.sc.protocol,
+            self.proto,
+            t,
+            speed,
+            state.omega,
+            self.addressing,
+            (sensed.threat_i, sensed.threat_j),
+            (pi, pj),
+        )
+        parts: list[Transmissions] = []
+        for msg in due:
+            if msg.broadcast:
+                tx = messages.broadcasts(
+                    self.topo, self.store, t, msg.kind, sizes[msg.kind], msg.src, msg.dst, pay
                 )
-                self._count(self.logical, int(MsgKind.STATUS), np.flatnonzero(status))
-            sel = loc[self.threat_i]
-            if np.any(sel):
-                si, sj = self.threat_i[sel], self.threat_j[sel]
+                parts.append(_drop_self(tx))
+            else:
+                cols = {k: v[msg.src] for k, v in pay.items()}
+                times = np.full(len(msg.src), t)
                 parts.append(
                     messages.unicasts(
-                        self.store,
-                        np.full(len(si), t),
-                        MsgKind.LOCATION,
-                        bytes_.location_bytes,
-                        si,
-                        sj,
-                        {k: v[si] for k, v in pay.items()},
+                        self.store, times, msg.kind, sizes[msg.kind], msg.src, msg.dst, cols
                     )
                 )
-                self._count(self.logical, int(MsgKind.LOCATION), si)
-            senders = np.flatnonzero(bea)
-            if len(senders):
-                sel = bea[ci]
-                lonely = np.setdiff1d(senders, ci[sel])  # nobody near: the frame still goes out
-                s_all = np.concatenate([ci[sel], lonely])
-                r_all = np.concatenate([cj[sel], lonely])
-                parts.append(
-                    _drop_self(
-                        messages.broadcasts(
-                            topo,
-                            self.store,
-                            t,
-                            MsgKind.BEACON,
-                            bytes_.location_bytes,
-                            s_all,
-                            r_all,
-                            pay,
-                        )
-                    )
-                )
-                self._count(self.logical, int(MsgKind.BEACON), senders)
-        else:  # "broadcast": every UAV, every T1, its full state to followers and neighbours
-            self.proto, fire, _ = protocol.follower_step(self.periods, sc.protocol, self.proto, t)
-            senders = np.flatnonzero(fire)
-            if len(senders):
-                kids = np.flatnonzero(self.has_leader & fire[self.leader])
-                sel = fire[ci]
-                s_all = np.concatenate([self.h.parent[kids], ci[sel], senders])
-                r_all = np.concatenate([kids, cj[sel], senders])
-                parts.append(
-                    _drop_self(
-                        messages.broadcasts(
-                            topo,
-                            self.store,
-                            t,
-                            MsgKind.STATUS,
-                            bytes_.status_bytes,
-                            s_all,
-                            r_all,
-                            pay,
-                        )
-                    )
-                )
-                self._count(self.logical, int(MsgKind.STATUS), senders)
+            self._count(self.logical, int(msg.kind), msg.senders)
         if self.ping is not None:
             parts.extend(self._pings(t, pay))
         tx = Transmissions.concat(parts)

@@ -279,11 +279,12 @@ def step(sim: Sim, carry: Carry) -> Carry:
     k, state, near = carry.k, carry.state, carry.near
     t = k * sim.T0
     gust = _gusts(sim, carry)  # environment
-    obs, own_est = carry.comms.observe(t, state, near.i, near.j, near.offset, near.d)
+    sensed = carry.comms.observe(t, state, near.i, near.j, near.offset, near.d)  # knowledge
+    obs = sensed.observation
     cmd = sim.spec.control(obs, sim.params)  # controller, on knowledge
     gain = sim.scenario.flocking.root_gain_per_s  # the roots fly their paths
     cmd[sim.roots] = root_commands(sim.path_pos[k], sim.path_vel[k], state.pos[sim.roots], gain)
-    carry.comms.send(t, state, own_est, near.i, near.j)  # messaging and network
+    carry.comms.send(t, state, sensed, near.i, near.j)  # messaging and network
     new_state = _fly(sim, carry, cmd, gust)  # dynamics
     nl = carry.neighbors.update(new_state.pos, new_state.pos[sim.root_of])
     new = replace(

@@ -18,7 +18,6 @@ backend.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 
 from simfc.network.base import CONTROL_KINDS, Deliveries, MsgKind, NetworkBackend, Transmissions
 from simfc.network.checker import check_backend

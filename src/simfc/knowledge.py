@@ -1,0 +1,256 @@
+"""The knowledge core: what each UAV knows, for the simulator (all rows) and a field agent (one).
+
+Each control period, in this order:
+
+1. :func:`take_in`: the deliveries of the previous period (an :class:`Inbox`) update the
+   knowledge: every frame's RSS into the EWMA of its (receiver, last-hop sender) link (eq.
+   (13)), a status from one's leader places the leader (GNSS direction, fused distance), any
+   other state is a neighbour report;
+2. :func:`observe`: once a second the neighbours not heard from for twice the neighbour timeout
+   are forgotten, and the knowledge becomes the controller's
+   :class:`~simfc.controllers.base.Observation` (:func:`~simfc.sensing.realistic_observation`),
+   restricted to the pairs the controller may treat as neighbours (:meth:`Rules.neighbor_ok`);
+   with ideal sensing, :func:`ideal_observe` gives the truth instead.
+
+Knowledge is kept with ``n`` = UAVs of the batch (pair keys ``i * n + j``); a field agent fills
+only its own row. The functions hold no state: the caller keeps the
+:class:`~simfc.sensing.Knowledge` and passes it in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from simfc import sensing
+from simfc.controllers import ControllerSpec
+from simfc.controllers.base import FlockingParams, Observation
+from simfc.neighbors import directed
+from simfc.network.base import MsgKind
+from simfc.network.topology import RadioTopology
+from simfc.scenario import Scenario
+from simfc.sensing import Knowledge
+from simfc.swarm import Hierarchy, SwarmState
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+STATE_KINDS = (int(MsgKind.STATUS), int(MsgKind.LOCATION), int(MsgKind.BEACON))
+
+
+@dataclass(frozen=True)
+class Rules:
+    """What stays fixed in taking in and using knowledge.
+
+    Attributes:
+        scenario: the sections shared by the batch (sensing, flocking, timing).
+        hierarchy: the (combined) hierarchy, global indices. topology: its radio links.
+        leader, has_leader: ``(n,)`` each UAV's leader and whether it has one.
+        neighbors: the controller's neighbour scope (``"siblings"`` or ``"all"``).
+        radius: the controller's neighbour radius (m).
+        neighbor_timeout_s: ``(n,)`` a neighbour report older than this is not used (s).
+    """
+
+    scenario: Scenario
+    hierarchy: Hierarchy
+    topology: RadioTopology
+    leader: IntArray
+    has_leader: BoolArray
+    neighbors: str
+    radius: float
+    neighbor_timeout_s: FloatArray
+
+    @classmethod
+    def build(
+        cls,
+        scenario: Scenario,
+        hierarchy: Hierarchy,
+        topology: RadioTopology,
+        spec: ControllerSpec,
+        neighbor_timeout_s: FloatArray,
+    ) -> Rules:
+        return cls(
+            scenario=scenario,
+            hierarchy=hierarchy,
+            topology=topology,
+            leader=hierarchy.leader_of(),
+            has_leader=hierarchy.parent >= 0,
+            neighbors=spec.neighbors,
+            radius=spec.neighbor_radius(FlockingParams.from_section(scenario.flocking)),
+            neighbor_timeout_s=neighbor_timeout_s,
+        )
+
+    def neighbor_ok(self, i: IntArray, j: IntArray) -> BoolArray:
+        """Pairs the controller may treat as neighbours (siblings or all, per controller)."""
+        h = self.hierarchy
+        if self.neighbors == "all":
+            return i != j
+        if self.scenario.flocking.threat_scope == "layer":
+            return (h.layer[i] == h.layer[j]) & (i != j)
+        return (h.parent[i] == h.parent[j]) & self.has_leader[i] & (i != j)
+
+
+def neighbor_timeout_s(scenario: Scenario, T1_s: float | FloatArray) -> float | FloatArray:
+    """The age past which a neighbour report is not used: three location/beacon periods."""
+    return 3.0 * np.maximum(T1_s, scenario.protocol.beacon_s)
+
+
+@dataclass(frozen=True)
+class Inbox:
+    """Deliveries as the knowledge core takes them in, one row per reception.
+
+    Attributes:
+        dst: receiver. src: the message's sender. hop_src: the UAV whose frame reached ``dst``
+            on the last hop (the sender for one-hop messages).
+        kind: :class:`~simfc.network.base.MsgKind` values. t_arrive: arrival time (s).
+        t_sent: the sender's time stamp (s). rss_dbm: RSS of the last-hop frame (NaN: none).
+        pos, vel: ``(k, 3)`` the sender's reported state; omega: its turn rate.
+    """
+
+    dst: IntArray
+    src: IntArray
+    hop_src: IntArray
+    kind: IntArray
+    t_arrive: FloatArray
+    t_sent: FloatArray
+    rss_dbm: FloatArray
+    pos: FloatArray
+    vel: FloatArray
+    omega: FloatArray
+
+    def __len__(self) -> int:
+        return len(self.dst)
+
+    def take(self, rows: IntArray | BoolArray) -> Inbox:
+        return Inbox(
+            dst=self.dst[rows],
+            src=self.src[rows],
+            hop_src=self.hop_src[rows],
+            kind=self.kind[rows],
+            t_arrive=self.t_arrive[rows],
+            t_sent=self.t_sent[rows],
+            rss_dbm=self.rss_dbm[rows],
+            pos=self.pos[rows],
+            vel=self.vel[rows],
+            omega=self.omega[rows],
+        )
+
+
+def start(rules: Rules, state: SwarmState) -> Knowledge:
+    """Knowledge at take-off: the formation is set up on the ground, so every UAV knows its
+    leader's true state, and no neighbour yet."""
+    return sensing.initial_leader_knowledge(Knowledge.empty(rules.hierarchy.n), state, rules.leader)
+
+
+def take_in(
+    rules: Rules, kn: Knowledge, inbox: Inbox, own_est: FloatArray, t: float
+) -> tuple[Knowledge, bool]:
+    """The period's deliveries into knowledge; also whether any receiver heard its leader.
+
+    Args:
+        own_est: ``(n, 3)`` every UAV's own position estimate. t: the control time.
+    """
+    if len(inbox) == 0:
+        return kn, False
+    topo, section = rules.topology, rules.scenario.sensing
+    has_rss = np.isfinite(inbox.rss_dbm)
+    framed = inbox if bool(np.all(has_rss)) else inbox.take(has_rss)
+    if len(framed):
+        kn = sensing.update_rss(
+            kn,
+            framed.dst,
+            framed.hop_src,
+            framed.rss_dbm,
+            framed.t_arrive,
+            topo.link_band(framed.hop_src, framed.dst),
+            section.rss.ewma_weight,
+        )
+    is_state = np.isin(inbox.kind, STATE_KINDS)
+    if not np.any(is_state):
+        return kn, False
+    got = inbox.take(is_state)
+    dst, src = got.dst, got.src
+    band = topo.link_band(src, dst)
+    r2 = rules.scenario.flocking.r2_m
+    f = (rules.leader[dst] == src) & rules.has_leader[dst]
+    if np.any(f):
+        kn = sensing.update_leader(
+            kn,
+            section,
+            r2,
+            dst[f],
+            src[f],
+            own_est[dst[f]],
+            got.pos[f],
+            got.vel[f],
+            got.omega[f],
+            got.t_sent[f],
+            band[f],
+            t,
+        )
+    nb = ~f
+    if np.any(nb):
+        kn = sensing.update_neighbors(
+            kn, dst[nb], src[nb], got.pos[nb], got.vel[nb], got.t_sent[nb], band[nb]
+        )
+    return kn, bool(np.any(f))
+
+
+def forget(rules: Rules, kn: Knowledge, t: float) -> Knowledge:
+    """Once a second: drop neighbours not heard from for twice the neighbour timeout."""
+    if len(kn.key) and t % 1.0 < rules.scenario.timing.T0_s:
+        return kn.forget(t, 2.0 * rules.neighbor_timeout_s[kn.key // kn.n])
+    return kn
+
+
+def observe(
+    rules: Rules, kn: Knowledge, t: float, own_est: FloatArray, own_vel: FloatArray
+) -> tuple[Knowledge, Observation, IntArray]:
+    """Forget stale neighbours, then the controller's input from knowledge alone.
+
+    Returns:
+        The knowledge after forgetting, the Observation and the neighbour ``j`` of each of its
+        pairs (``obs.pair_i`` is ``i``).
+    """
+    kn = forget(rules, kn, t)
+    fl = rules.scenario.flocking
+    ki, kj = kn.key // kn.n, kn.key % kn.n
+    obs, j = sensing.realistic_observation(
+        kn,
+        rules.scenario.sensing,
+        fl.r1_m,
+        fl.r2_m,
+        t,
+        own_est,
+        own_vel,
+        rules.has_leader,
+        rules.neighbor_ok(ki, kj),
+        rules.neighbor_timeout_s[ki],
+        rules.radius,
+    )
+    return kn, obs, j
+
+
+def ideal_observe(
+    rules: Rules,
+    state: SwarmState,
+    pair_i: IntArray,
+    pair_j: IntArray,
+    pair_offset: FloatArray,
+    pair_d: FloatArray,
+) -> tuple[Observation, IntArray]:
+    """Ideal sensing: the true state, for the true pairs ``(i < j)`` within the radius."""
+    keep = rules.neighbor_ok(pair_i, pair_j) & (pair_d < rules.radius)
+    i, j, off = directed(pair_i, pair_j, pair_offset, keep)
+    obs = sensing.ideal_observation(
+        state, rules.leader, rules.has_leader, i, j, off, rules.scenario.flocking.r1_m
+    )
+    return obs, j
+
+
+def threat_pairs(obs: Observation, j: IntArray) -> tuple[IntArray, IntArray]:
+    """Each UAV's threat set as pairs ``(i, j)``: where its location messages go."""
+    return obs.pair_i[obs.pair_threat], j[obs.pair_threat]

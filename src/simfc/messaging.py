@@ -1,0 +1,219 @@
+"""The messaging core: who sends what to whom, for the simulator (all rows) and a field agent.
+
+A *messaging policy*, named by :attr:`~simfc.controllers.ControllerSpec.messaging`, turns the
+protocol timers (:mod:`simfc.protocol`) into this period's :class:`Addressed` messages:
+
+- ``"simfc"``, :class:`Algorithm2` (Sec. IV-B): a leader's STATUS to its followers at T21/T22
+  or at once on a state change; a follower's LOCATION to each node of its threat set every T1;
+  its presence BEACON to the UAVs on its channel every ``beacon_s``;
+- ``"broadcast"``, :class:`PeriodicBroadcast` (the paper's reference [24]): every UAV, every
+  T1 from take-off, its full state to its followers and the UAVs on its channel.
+
+Who hears a broadcast frame is one rule, :meth:`Addressing.channel_pairs`: UAVs sharing the
+sender's uplink channel (and its leader, for sibling-scoped controllers). The simulator offers
+it the true pairs within the neighbour list's cutoff (the UAVs a frame is evaluated at); a field
+agent offers every UAV of the swarm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import ClassVar, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from simfc import protocol
+from simfc.network.base import MsgKind
+from simfc.network.topology import RadioTopology
+from simfc.protocol import ProtocolState
+from simfc.scenario import ProtocolSection
+from simfc.swarm import Hierarchy
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class Periods:
+    """Protocol periods (s): one value, or one per UAV for a batch whose runs differ."""
+
+    T1_s: float | FloatArray
+    T21_s: float | FloatArray
+    T22_s: float | FloatArray
+
+
+@dataclass(frozen=True)
+class Addressing:
+    """What addressing needs to know of the swarm.
+
+    Attributes:
+        hierarchy: the (combined) hierarchy. topology: its radio links.
+        neighbors: the controller's neighbour scope (``"siblings"`` or ``"all"``).
+        leader, has_leader: ``(n,)`` each UAV's leader and whether it has one.
+    """
+
+    hierarchy: Hierarchy
+    topology: RadioTopology
+    neighbors: str
+    leader: IntArray
+    has_leader: BoolArray
+
+    @classmethod
+    def build(cls, hierarchy: Hierarchy, topology: RadioTopology, neighbors: str) -> Addressing:
+        return cls(hierarchy, topology, neighbors, hierarchy.leader_of(), hierarchy.parent >= 0)
+
+    def channel_pairs(self, pi: IntArray, pj: IntArray) -> tuple[IntArray, IntArray]:
+        """The candidate pairs ``(i, j)`` (both directions) whose members hear each other's
+        broadcast frames: same uplink channel, and same leader for sibling controllers."""
+        topo, parent = self.topology, self.hierarchy.parent
+        same = topo.uplink_channel[pi] == topo.uplink_channel[pj]
+        if self.neighbors == "siblings":
+            same &= parent[pi] == parent[pj]
+        return np.concatenate([pi[same], pj[same]]), np.concatenate([pj[same], pi[same]])
+
+
+@dataclass(frozen=True)
+class Addressed:
+    """One kind of this period's messages as sender->receiver pairs, in sending order.
+
+    Attributes:
+        kind: the message type. broadcast: sent as link-layer broadcast frames (else routed
+            unicasts). src, dst: ``(m,)`` the pairs; ``src == dst`` marks a frame that goes on
+            the air with nobody to hear it. senders: the UAVs that send (for counting).
+    """
+
+    kind: MsgKind
+    broadcast: bool
+    src: IntArray
+    dst: IntArray
+    senders: IntArray
+
+
+class MessagingPolicy(Protocol):
+    """A message pattern: Algorithm 2, or a baseline's."""
+
+    name: ClassVar[str]
+
+    def start(self, st: ProtocolState) -> ProtocolState:
+        """The timers at take-off, from :func:`simfc.protocol.init`'s."""
+        ...
+
+    def step(
+        self,
+        periods: Periods,
+        section: ProtocolSection,
+        st: ProtocolState,
+        t: float,
+        speed: FloatArray,
+        omega: FloatArray,
+        addressing: Addressing,
+        threat: tuple[IntArray, IntArray],
+        candidates: tuple[IntArray, IntArray],
+    ) -> tuple[ProtocolState, list[Addressed]]:
+        """The timers after ``t`` and the messages due at ``t``.
+
+        Args:
+            speed, omega: ``(n,)`` horizontal speed and turn rate (for the leaders' rule).
+            threat: the threat-set pairs ``(i, j)`` (where locations go).
+            candidates: pairs ``(i, j)``, one direction each, that a broadcast may reach.
+        """
+        ...
+
+
+def _with_lonely(
+    senders: IntArray, ci: IntArray, cj: IntArray, fire: BoolArray
+) -> tuple[IntArray, IntArray]:
+    """Broadcast pairs of the firing senders; a sender nobody hears still puts its frame on
+    the air (a pair to itself)."""
+    sel = fire[ci]
+    lonely = np.setdiff1d(senders, ci[sel])
+    return np.concatenate([ci[sel], lonely]), np.concatenate([cj[sel], lonely])
+
+
+class Algorithm2:
+    """SIMFC's Algorithm 2: adaptive leader period, threat-set gating, presence beacons."""
+
+    name: ClassVar[str] = "simfc"
+
+    def start(self, st: ProtocolState) -> ProtocolState:
+        return st
+
+    def step(
+        self,
+        periods: Periods,
+        section: ProtocolSection,
+        st: ProtocolState,
+        t: float,
+        speed: FloatArray,
+        omega: FloatArray,
+        addressing: Addressing,
+        threat: tuple[IntArray, IntArray],
+        candidates: tuple[IntArray, IntArray],
+    ) -> tuple[ProtocolState, list[Addressed]]:
+        h, has_leader = addressing.hierarchy, addressing.has_leader
+        st, status = protocol.leader_step(periods, section, st, t, speed, omega)
+        st, loc, bea = protocol.follower_step(periods, section, st, t)
+        loc &= has_leader
+        bea &= has_leader
+        out: list[Addressed] = []
+        c = np.flatnonzero(has_leader & status[addressing.leader])
+        if len(c):
+            out.append(Addressed(MsgKind.STATUS, True, h.parent[c], c, np.flatnonzero(status)))
+        ti, tj = threat
+        sel = loc[ti]
+        if np.any(sel):
+            si = ti[sel]
+            out.append(Addressed(MsgKind.LOCATION, False, si, tj[sel], si))
+        senders = np.flatnonzero(bea)
+        if len(senders):
+            ci, cj = addressing.channel_pairs(*candidates)
+            s_all, r_all = _with_lonely(senders, ci, cj, bea)
+            out.append(Addressed(MsgKind.BEACON, True, s_all, r_all, senders))
+        return st, out
+
+
+class PeriodicBroadcast:
+    """The overhead-blind pattern of [24]: every UAV, every T1 from take-off, its full state
+    to its followers and to the UAVs on its channel."""
+
+    name: ClassVar[str] = "broadcast"
+
+    def start(self, st: ProtocolState) -> ProtocolState:
+        return replace(st, location_due=np.zeros(len(st.location_due)))
+
+    def step(
+        self,
+        periods: Periods,
+        section: ProtocolSection,
+        st: ProtocolState,
+        t: float,
+        speed: FloatArray,
+        omega: FloatArray,
+        addressing: Addressing,
+        threat: tuple[IntArray, IntArray],
+        candidates: tuple[IntArray, IntArray],
+    ) -> tuple[ProtocolState, list[Addressed]]:
+        h, has_leader = addressing.hierarchy, addressing.has_leader
+        st, fire, _ = protocol.follower_step(periods, section, st, t)
+        senders = np.flatnonzero(fire)
+        if not len(senders):
+            return st, []
+        kids = np.flatnonzero(has_leader & fire[addressing.leader])
+        ci, cj = addressing.channel_pairs(*candidates)
+        sel = fire[ci]
+        s_all = np.concatenate([h.parent[kids], ci[sel], senders])
+        r_all = np.concatenate([kids, cj[sel], senders])
+        return st, [Addressed(MsgKind.STATUS, True, s_all, r_all, senders)]
+
+
+POLICIES: dict[str, type[Algorithm2] | type[PeriodicBroadcast]] = {
+    Algorithm2.name: Algorithm2,
+    PeriodicBroadcast.name: PeriodicBroadcast,
+}
+
+
+def policy(name: str) -> MessagingPolicy:
+    """The messaging policy a :class:`~simfc.controllers.ControllerSpec` names."""
+    return POLICIES[name]()
