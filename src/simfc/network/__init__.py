@@ -18,7 +18,6 @@ backend.
 
 from __future__ import annotations
 
-
 from simfc.network.base import CONTROL_KINDS, Deliveries, MsgKind, NetworkBackend, Transmissions
 from simfc.network.checker import check_backend
 from simfc.network.registry import (
