@@ -48,12 +48,14 @@ BoolArray = NDArray[np.bool_]
 @dataclass(frozen=True)
 class Sensed:
     """What :meth:`Comms.observe` hands on: the Observation, each UAV's own position estimate
-    ``(n, 3)`` and the threat-set pairs ``(i, j)`` (where its location messages go)."""
+    ``(n, 3)``, the threat-set pairs ``(i, j)`` (where its location messages go) and the
+    deliveries taken into knowledge (None with ideal sensing or when nothing arrived)."""
 
     observation: Observation
     own_est: FloatArray
     threat_i: IntArray
     threat_j: IntArray
+    inbox: knowledge.Inbox | None = None
 
 
 class Comms:
@@ -173,17 +175,17 @@ class Comms:
         control period is left to use it)."""
         self._tally()
 
-    def _absorb(self, t: float, own_est: FloatArray) -> None:
+    def _absorb(self, t: float, own_est: FloatArray) -> knowledge.Inbox | None:
         """Take in the deliveries of the previous period: knowledge, then PingAll."""
         got = self._tally()
         if got is None:
-            return
+            return None
         dl, kind, sent_t = got
         src = self.store.lookup(dl.msg_id, "src").astype(np.int64)
+        inbox = None
         if not self.ideal:  # ideal sensing knows the truth: no knowledge to keep
-            self.kn, _ = knowledge.take_in(
-                self.rules, self.kn, self._inbox(dl, kind, src, sent_t), own_est, t
-            )
+            inbox = self._inbox(dl, kind, src, sent_t)
+            self.kn, _ = knowledge.take_in(self.rules, self.kn, inbox, own_est, t)
         if self.ping is not None:
             req = kind == int(MsgKind.PING_REQUEST)
             if np.any(req):
@@ -192,6 +194,7 @@ class Comms:
             if np.any(rep):
                 ref = self.store.lookup(dl.msg_id[rep], "ref").astype(np.int64)
                 self.ping.replies_arrived(ref, dl.t_arrive[rep])
+        return inbox
 
     def _inbox(
         self, dl: Deliveries, kind: IntArray, src: IntArray, sent_t: FloatArray
@@ -246,14 +249,14 @@ class Comms:
         cutoff, used by ideal sensing only.
         """
         own_est = self._own_estimate(t, state)
-        self._absorb(t, own_est)
+        inbox = self._absorb(t, own_est)
         if self.ideal:
             obs, j = knowledge.ideal_observe(self.rules, state, pi, pj, off, d)
         else:
             self.kn, obs, j = knowledge.observe(self.rules, self.kn, t, own_est, state.vel)
             self._count_ages(obs)
         ti, tj = knowledge.threat_pairs(obs, j)
-        return Sensed(observation=obs, own_est=own_est, threat_i=ti, threat_j=tj)
+        return Sensed(observation=obs, own_est=own_est, threat_i=ti, threat_j=tj, inbox=inbox)
 
     def _count_ages(self, obs: Observation) -> None:
         """Age of the leader knowledge the followers act on (for metrics.json)."""
@@ -292,19 +295,14 @@ class Comms:
         }
         pay = self._payload(t, state, sensed.own_est)
         speed = np.hypot(state.vel[:, 0], state.vel[:, 1])
-        self.proto, due = self.policy.step(
-            self.periods,
-            self.sc.protocol,
-            self.proto,
-            t,
-            speed,
-            state.omega,
-            self.addressing,
-            (sensed.threat_i, sensed.threat_j),
-            (pi, pj),
+        self.proto, due = self.policy.due(
+            self.periods, self.sc.protocol, self.proto, t, speed, state.omega
+        )
+        addressed = self.policy.address(
+            due, self.addressing, (sensed.threat_i, sensed.threat_j), (pi, pj)
         )
         parts: list[Transmissions] = []
-        for msg in due:
+        for msg in addressed:
             if msg.broadcast:
                 tx = messages.broadcasts(
                     self.topo, self.store, t, msg.kind, sizes[msg.kind], msg.src, msg.dst, pay

@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from simfc import controllers, dynamics, environment
 from simfc.batch import BatchLayout
-from simfc.comms import Comms
+from simfc.comms import Comms, Sensed
 from simfc.controllers import ControllerSpec
 from simfc.controllers.base import FlockingParams, Observation
 from simfc.neighbors import NeighborList, pair_offsets
@@ -78,7 +78,8 @@ class StepView:
     Attributes:
         k: control periods done (0: the start, before any step). state: the swarm after them.
         near: the neighbour pairs closer than the cutoff, in ``state``.
-        observation: what the controller was given this step (None at ``k = 0``).
+        sensed: what the knowledge core gave this step (None at ``k = 0``): the Observation,
+            the own position estimates, the threat sets and the deliveries taken in.
         command: ``(n, 3)`` the velocity commands flown this step (None at ``k = 0``).
         sim: the run's fixed part.
     """
@@ -86,9 +87,14 @@ class StepView:
     k: int
     state: SwarmState
     near: NearPairs
-    observation: Observation | None
+    sensed: Sensed | None
     command: FloatArray | None
     sim: Sim
+
+    @property
+    def observation(self) -> Observation | None:
+        """What the controller was given this step."""
+        return None if self.sensed is None else self.sensed.observation
 
 
 Observer = Callable[[StepView], None]
@@ -156,7 +162,7 @@ def _read_only(a: NDArray[Any]) -> NDArray[Any]:
     return v
 
 
-def _notify(sim: Sim, carry: Carry, obs: Observation | None, cmd: FloatArray | None) -> None:
+def _notify(sim: Sim, carry: Carry, sensed: Sensed | None, cmd: FloatArray | None) -> None:
     s = carry.state
     carry.recorder.observe(carry.k, s, carry.near.i, carry.near.j, carry.near.d)
     if not sim.observers:
@@ -165,7 +171,7 @@ def _notify(sim: Sim, carry: Carry, obs: Observation | None, cmd: FloatArray | N
         k=carry.k,
         state=replace(s, pos=_read_only(s.pos), vel=_read_only(s.vel)),
         near=carry.near,
-        observation=obs,
+        sensed=sensed,
         command=None if cmd is None else _read_only(cmd),
         sim=sim,
     )
@@ -280,8 +286,7 @@ def step(sim: Sim, carry: Carry) -> Carry:
     t = k * sim.T0
     gust = _gusts(sim, carry)  # environment
     sensed = carry.comms.observe(t, state, near.i, near.j, near.offset, near.d)  # knowledge
-    obs = sensed.observation
-    cmd = sim.spec.control(obs, sim.params)  # controller, on knowledge
+    cmd = sim.spec.control(sensed.observation, sim.params)  # controller, on knowledge
     gain = sim.scenario.flocking.root_gain_per_s  # the roots fly their paths
     cmd[sim.roots] = root_commands(sim.path_pos[k], sim.path_vel[k], state.pos[sim.roots], gain)
     carry.comms.send(t, state, sensed, near.i, near.j)  # messaging and network
@@ -296,7 +301,7 @@ def step(sim: Sim, carry: Carry) -> Carry:
         neighbors=nl,
         near=NearPairs.of(new_state, nl),
     )
-    _notify(sim, new, obs, cmd)  # observers: recorder, progress, viewers
+    _notify(sim, new, sensed, cmd)  # observers: recorder, progress, viewers
     return new
 
 

@@ -80,19 +80,27 @@ class Addressed:
 
     Attributes:
         kind: the message type. broadcast: sent as link-layer broadcast frames (else routed
-            unicasts). src, dst: ``(m,)`` the pairs; ``src == dst`` marks a frame that goes on
-            the air with nobody to hear it. senders: the UAVs that send (for counting).
+            unicasts). to_channel: meant for whoever hears the sender's channel (a beacon, a
+            baseline's state broadcast), not for named receivers. src, dst: ``(m,)`` the
+            pairs; ``src == dst`` marks a frame that goes on the air with nobody to hear it.
+        senders: the UAVs that send (for counting).
     """
 
     kind: MsgKind
     broadcast: bool
+    to_channel: bool
     src: IntArray
     dst: IntArray
     senders: IntArray
 
 
+Due = dict[MsgKind, BoolArray]
+"""Which rows' timers fired, by message kind (rows: the UAVs the timers are for)."""
+
+
 class MessagingPolicy(Protocol):
-    """A message pattern: Algorithm 2, or a baseline's."""
+    """A message pattern: Algorithm 2, or a baseline's. ``due`` runs on any rows (all UAVs in
+    the simulator, one in a field agent); ``address`` names senders and receivers."""
 
     name: ClassVar[str]
 
@@ -100,7 +108,7 @@ class MessagingPolicy(Protocol):
         """The timers at take-off, from :func:`simfc.protocol.init`'s."""
         ...
 
-    def step(
+    def due(
         self,
         periods: Periods,
         section: ProtocolSection,
@@ -108,18 +116,39 @@ class MessagingPolicy(Protocol):
         t: float,
         speed: FloatArray,
         omega: FloatArray,
+    ) -> tuple[ProtocolState, Due]:
+        """The timers after ``t`` and which rows send what at ``t``.
+
+        Args:
+            speed, omega: the rows' horizontal speed and turn rate (for the leaders' rule).
+        """
+        ...
+
+    def address(
+        self,
+        due: Due,
         addressing: Addressing,
         threat: tuple[IntArray, IntArray],
         candidates: tuple[IntArray, IntArray],
-    ) -> tuple[ProtocolState, list[Addressed]]:
-        """The timers after ``t`` and the messages due at ``t``.
+        rows: IntArray | None = None,
+    ) -> list[Addressed]:
+        """The due messages as sender->receiver pairs.
 
         Args:
-            speed, omega: ``(n,)`` horizontal speed and turn rate (for the leaders' rule).
             threat: the threat-set pairs ``(i, j)`` (where locations go).
             candidates: pairs ``(i, j)``, one direction each, that a broadcast may reach.
+            rows: the UAV of each row of ``due`` (None: every UAV, in order).
         """
         ...
+
+
+def _spread(mask: BoolArray, rows: IntArray | None, n: int) -> BoolArray:
+    """A rows' mask as one over every UAV (False elsewhere)."""
+    if rows is None:
+        return mask
+    out = np.zeros(n, dtype=bool)
+    out[rows] = mask
+    return out
 
 
 def _with_lonely(
@@ -140,7 +169,7 @@ class Algorithm2:
     def start(self, st: ProtocolState) -> ProtocolState:
         return st
 
-    def step(
+    def due(
         self,
         periods: Periods,
         section: ProtocolSection,
@@ -148,30 +177,40 @@ class Algorithm2:
         t: float,
         speed: FloatArray,
         omega: FloatArray,
+    ) -> tuple[ProtocolState, Due]:
+        st, status = protocol.leader_step(periods, section, st, t, speed, omega)
+        st, loc, bea = protocol.follower_step(periods, section, st, t)
+        return st, {MsgKind.STATUS: status, MsgKind.LOCATION: loc, MsgKind.BEACON: bea}
+
+    def address(
+        self,
+        due: Due,
         addressing: Addressing,
         threat: tuple[IntArray, IntArray],
         candidates: tuple[IntArray, IntArray],
-    ) -> tuple[ProtocolState, list[Addressed]]:
+        rows: IntArray | None = None,
+    ) -> list[Addressed]:
         h, has_leader = addressing.hierarchy, addressing.has_leader
-        st, status = protocol.leader_step(periods, section, st, t, speed, omega)
-        st, loc, bea = protocol.follower_step(periods, section, st, t)
-        loc &= has_leader
-        bea &= has_leader
+        status = _spread(due[MsgKind.STATUS], rows, h.n)
+        loc = _spread(due[MsgKind.LOCATION], rows, h.n) & has_leader
+        bea = _spread(due[MsgKind.BEACON], rows, h.n) & has_leader
         out: list[Addressed] = []
         c = np.flatnonzero(has_leader & status[addressing.leader])
         if len(c):
-            out.append(Addressed(MsgKind.STATUS, True, h.parent[c], c, np.flatnonzero(status)))
+            out.append(
+                Addressed(MsgKind.STATUS, True, False, h.parent[c], c, np.flatnonzero(status))
+            )
         ti, tj = threat
         sel = loc[ti]
         if np.any(sel):
             si = ti[sel]
-            out.append(Addressed(MsgKind.LOCATION, False, si, tj[sel], si))
+            out.append(Addressed(MsgKind.LOCATION, False, False, si, tj[sel], si))
         senders = np.flatnonzero(bea)
         if len(senders):
             ci, cj = addressing.channel_pairs(*candidates)
             s_all, r_all = _with_lonely(senders, ci, cj, bea)
-            out.append(Addressed(MsgKind.BEACON, True, s_all, r_all, senders))
-        return st, out
+            out.append(Addressed(MsgKind.BEACON, True, True, s_all, r_all, senders))
+        return out
 
 
 class PeriodicBroadcast:
@@ -183,7 +222,7 @@ class PeriodicBroadcast:
     def start(self, st: ProtocolState) -> ProtocolState:
         return replace(st, location_due=np.zeros(len(st.location_due)))
 
-    def step(
+    def due(
         self,
         periods: Periods,
         section: ProtocolSection,
@@ -191,21 +230,29 @@ class PeriodicBroadcast:
         t: float,
         speed: FloatArray,
         omega: FloatArray,
+    ) -> tuple[ProtocolState, Due]:
+        st, fire, _ = protocol.follower_step(periods, section, st, t)
+        return st, {MsgKind.STATUS: fire}
+
+    def address(
+        self,
+        due: Due,
         addressing: Addressing,
         threat: tuple[IntArray, IntArray],
         candidates: tuple[IntArray, IntArray],
-    ) -> tuple[ProtocolState, list[Addressed]]:
+        rows: IntArray | None = None,
+    ) -> list[Addressed]:
         h, has_leader = addressing.hierarchy, addressing.has_leader
-        st, fire, _ = protocol.follower_step(periods, section, st, t)
+        fire = _spread(due[MsgKind.STATUS], rows, h.n)
         senders = np.flatnonzero(fire)
         if not len(senders):
-            return st, []
+            return []
         kids = np.flatnonzero(has_leader & fire[addressing.leader])
         ci, cj = addressing.channel_pairs(*candidates)
         sel = fire[ci]
         s_all = np.concatenate([h.parent[kids], ci[sel], senders])
         r_all = np.concatenate([kids, cj[sel], senders])
-        return st, [Addressed(MsgKind.STATUS, True, s_all, r_all, senders)]
+        return [Addressed(MsgKind.STATUS, True, True, s_all, r_all, senders)]
 
 
 POLICIES: dict[str, type[Algorithm2] | type[PeriodicBroadcast]] = {

@@ -392,55 +392,6 @@ def update_leader(
     )
 
 
-def absorb_states(
-    kn: Knowledge,
-    section: SensingSection,
-    r2: float,
-    leader: IntArray,
-    has_leader: BoolArray,
-    dst: IntArray,
-    src: IntArray,
-    own_est: FloatArray,
-    pos: FloatArray,
-    vel: FloatArray,
-    omega: FloatArray,
-    stamp: FloatArray,
-    band: IntArray,
-    t: float,
-) -> tuple[Knowledge, bool]:
-    """Received states into knowledge: a status from one's leader places the leader
-    (:func:`update_leader`), any other state is a neighbour report (:func:`update_neighbors`).
-
-    Args:
-        leader, has_leader: ``(n,)`` every UAV's leader and whether it has one.
-        dst, src: ``(k,)`` receiver and sender of each received state; own_est ``(n, 3)``.
-        pos, vel, omega, stamp: the states' contents. band: ``(k,)`` the links' bands.
-
-    Returns:
-        The new knowledge and whether any receiver heard its leader.
-    """
-    f = (leader[dst] == src) & has_leader[dst]
-    if np.any(f):
-        kn = update_leader(
-            kn,
-            section,
-            r2,
-            dst[f],
-            src[f],
-            own_est[dst[f]],
-            pos[f],
-            vel[f],
-            omega[f],
-            stamp[f],
-            band[f],
-            t,
-        )
-    nb = ~f
-    if np.any(nb):
-        kn = update_neighbors(kn, dst[nb], src[nb], pos[nb], vel[nb], stamp[nb], band[nb])
-    return kn, bool(np.any(f))
-
-
 def realistic_observation(
     kn: Knowledge,
     section: SensingSection,

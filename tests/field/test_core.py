@@ -1,7 +1,7 @@
 """The agent's code path is the simulator's: same knowledge in, same command out.
 
-A probe wraps the simulator's sensing step and its controller, recording, every control
-period, the deliveries each UAV absorbs (message contents, arrival time, RSS), its own
+An observer of the simulator's step kernel records, every control period, the deliveries each
+UAV absorbs (message contents, arrival time, RSS), its own
 position estimate and velocity, the command the controller returned and the threat sets.
 Each follower's :class:`~simfc.field.core.AgentCore` is then fed exactly that UAV's share
 (as an agent receives it over the radio and from its autopilot) and must give the same
@@ -13,16 +13,15 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import pytest
 
-from simfc import controllers, sensing
-from simfc.comms import Comms
-from simfc.controllers import ControllerSpec
-from simfc.controllers.base import FlockingParams, Observation
+from simfc import sensing
+from simfc.controllers.base import Observation
 from simfc.field.core import AgentCore, Outgoing, Received, observation_row
+from simfc.loop import StepView
 from simfc.network.base import MsgKind
 from simfc.scenario import Scenario, validate
-from simfc.simulation import build_world, initial_state, simulate
+from simfc.simulation import simulate
+from simfc.world import build_world, initial_state
 
 RAW: dict[str, Any] = {
     "scenario": {"name": "equivalence", "seed": 3, "duration_s": 40.0},
@@ -38,7 +37,7 @@ RAW: dict[str, Any] = {
         "layer_altitude_m": [20.0, 15.0],
         "leader_spacing_m": 38.0,
     },
-    "flocking": {"controller": "probe", "r1_m": 5.0, "r2_m": 40.0, "v_max_mps": 6.0},
+    "flocking": {"controller": "simfc", "r1_m": 5.0, "r2_m": 40.0, "v_max_mps": 6.0},
     "trajectory": {"kind": "circle", "length_m": 400.0, "speed_mps": 3.0},
     "wind": {"mean_mps": 2.0, "gust_sigma_mps": 0.6},
     "network": {"backend": "ideal"},
@@ -46,43 +45,37 @@ RAW: dict[str, Any] = {
 }
 
 
-def _record(monkeypatch: pytest.MonkeyPatch) -> tuple[Scenario, list[dict[str, Any]], list[Any]]:
+def _record() -> tuple[Scenario, list[dict[str, Any]], list[Any]]:
     records: list[dict[str, Any]] = []
     commands: list[Any] = []
-    simfc_control = controllers.get("simfc")
 
-    def control(obs: Observation, params: FlockingParams) -> Any:
-        out = simfc_control(obs, params)
-        commands.append(out.copy())
-        return out
-
-    monkeypatch.setitem(controllers._REGISTRY, "probe", ControllerSpec(control=control))
-    observe = Comms.observe
-
-    def probe(self: Comms, t: float, state: Any, *near: Any) -> Any:
-        dl = self.pending
-        rec: dict[str, Any] = {"t": t, "dst": dl.dst.copy(), "t_arrive": dl.t_arrive.copy()}
-        rec["rss"], rec["hop"] = dl.rss_dbm.copy(), dl.hop_src.copy()
-        for name in ("kind", "src", "pos", "vel", "omega", "stamp"):
-            rec[name] = self.store.lookup(dl.msg_id, name) if dl.d else np.zeros((0, 3))
-        obs, own_est = observe(self, t, state, *near)
-        rec["own_est"], rec["vel_own"] = own_est.copy(), state.vel.copy()
-        rec["threat"] = (self.threat_i.copy(), self.threat_j.copy())
+    def watch(view: StepView) -> None:
+        if view.sensed is None:  # the start, before any step
+            return
+        got = view.sensed
+        inbox = got.inbox
+        rec: dict[str, Any] = {"t": (view.k - 1) * view.sim.T0}
+        empty = np.zeros(0, dtype=np.int64)
+        for name in ("dst", "t_arrive", "kind", "src", "pos", "vel", "omega"):
+            rec[name] = getattr(inbox, name).copy() if inbox is not None else empty
+        rec["rss"] = inbox.rss_dbm.copy() if inbox is not None else empty
+        rec["hop"] = inbox.hop_src.copy() if inbox is not None else empty
+        rec["stamp"] = inbox.t_sent.copy() if inbox is not None else empty
+        rec["own_est"], rec["vel_own"] = got.own_est.copy(), got.observation.vel.copy()
+        rec["threat"] = (got.threat_i.copy(), got.threat_j.copy())
         records.append(rec)
-        return obs, own_est
+        assert view.command is not None
+        commands.append(view.command.copy())
 
-    monkeypatch.setattr(Comms, "observe", probe)
     sc = validate(RAW)
-    simulate(sc)
+    simulate(sc, observers=[watch])
     return sc, records, commands
 
 
-def test_agent_core_gives_the_simulators_commands(monkeypatch: pytest.MonkeyPatch) -> None:
-    sc, records, commands = _record(monkeypatch)
+def test_agent_core_gives_the_simulators_commands() -> None:
+    sc, records, commands = _record()
     assert len(records) == len(commands) == 400
-    agent_sc = sc.model_copy(
-        update={"flocking": sc.flocking.model_copy(update={"controller": "simfc"})}
-    )
+    agent_sc = sc
     world = build_world(agent_sc)
     state0 = initial_state(world)
     threats_seen = 0

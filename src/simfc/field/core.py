@@ -1,24 +1,20 @@
 """One UAV's share of the simulator's control period, without any I/O.
 
-:class:`AgentCore` is what a field agent computes each control period T0, in the order the
-simulator's :class:`~simfc.comms.Comms` and run loop use, with the same functions:
+:class:`AgentCore` is what a field agent computes each control period T0, with the cores the
+simulator runs for all rows, here for one:
 
-1. the messages received during the previous period update the UAV's knowledge
-   (:func:`~simfc.sensing.update_rss` for every frame, then
-   :func:`~simfc.sensing.update_leader` for state from its leader and
-   :func:`~simfc.sensing.update_neighbors` for the rest; PingAll requests and replies);
-2. :func:`~simfc.sensing.realistic_observation` builds the controller's input;
-3. the registered controller (``controllers.get(name)``) gives the target velocity, for the
-   UAV's row of the Observation; the root flies :func:`~simfc.world.root_command`;
-4. :func:`~simfc.protocol.leader_step` and :func:`~simfc.protocol.follower_step` (one row)
-   say which messages are due: STATUS to its followers, LOCATION to each node of its threat
-   set, BEACON to its cluster, PingAll requests and replies.
+1. the knowledge core (:func:`simfc.knowledge.take_in`) takes in the messages received during
+   the previous period; PingAll takes requests and replies;
+2. :func:`simfc.knowledge.observe` forgets stale neighbours and builds the controller's input;
+3. the registered controller gives the target velocity for the UAV's row of the Observation;
+   the root flies :func:`~simfc.world.root_command`;
+4. the messaging core (:mod:`simfc.messaging`, the policy the controller names) says which
+   messages are due: STATUS to its followers, LOCATION to each node of its threat set, BEACON
+   to the UAVs on its channel, PingAll requests and replies.
 
-Knowledge is kept with ``n`` = swarm size (the simulator's layout: pair keys ``i * n + j``), of
-which only this UAV's row is ever filled; the protocol state is a single row. Who is meant to
-receive a message is the simulator's rule too (:meth:`AgentCore.intended`): a status from the
-UAV's leader, a beacon from a UAV sharing its uplink channel (and, for sibling-scoped
-controllers, its leader), a location or ping addressed to it.
+Knowledge is kept with ``n`` = swarm size (pair keys ``i * n + j``), of which only this UAV's
+row is ever filled; the protocol state is a single row. Who is meant to receive a message is
+the messaging core's rule (:meth:`AgentCore.intended`).
 """
 
 from __future__ import annotations
@@ -28,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from simfc import controllers, dynamics, protocol, sensing
+from simfc import controllers, dynamics, knowledge, messaging, protocol, sensing
 from simfc.controllers.base import Observation
 from simfc.network.base import MsgKind
 from simfc.network.topology import RadioTopology
@@ -40,8 +36,6 @@ from simfc.world import World, build_world, root_command
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-STATE_KINDS = (MsgKind.STATUS, MsgKind.LOCATION, MsgKind.BEACON)
 
 
 @dataclass(frozen=True)
@@ -114,8 +108,16 @@ class AgentCore:
         self.children = [int(c) for c in h.children(i)]
         self.z_ref = float(self.world.z_ref[i])
         self.kn = sensing.Knowledge.empty(self.n)
-        self.neighbor_timeout_s = 3.0 * max(sc.timing.T1_s, sc.protocol.beacon_s)
-        self.radius = self.spec.neighbor_radius(self.params)
+        self.neighbor_timeout_s = float(knowledge.neighbor_timeout_s(sc, sc.timing.T1_s))
+        self.rules = knowledge.Rules.build(
+            sc, h, self.topo, self.spec, np.full(self.n, self.neighbor_timeout_s)
+        )
+        self.addressing = messaging.Addressing.build(h, self.topo, self.spec.neighbors)
+        self.policy = messaging.policy(self.spec.messaging)
+        self.periods = messaging.Periods(sc.timing.T1_s, sc.timing.T21_s, sc.timing.T22_s)
+        self._me = np.array([i], dtype=np.int64)
+        self._others = np.delete(np.arange(self.n, dtype=np.int64), i)
+        self.radius = self.rules.radius
         self.proto: protocol.ProtocolState | None = None
         seed = sc.scenario.seed
         self._rng_protocol = stream(seed, "protocol", replica=i + 1)
@@ -133,23 +135,23 @@ class AgentCore:
 
     # ------------------------------------------------------------------ receivers
 
+    def channel_neighbors(self) -> list[int]:
+        """The UAVs that hear this UAV's broadcast frames (the messaging core's rule)."""
+        ci, cj = self.addressing.channel_pairs(np.full(self.n - 1, self.i), self._others)
+        return sorted(cj[ci == self.i].tolist())
+
     def channel_neighbor(self, j: int) -> bool:
-        """Does ``j`` share this UAV's uplink channel (and leader, for sibling controllers)?"""
-        i = self.i
-        if j == i:
+        """Does ``j`` hear this UAV's broadcast frames (and this UAV its)?"""
+        if j == self.i:
             return False
-        same = bool(self.topo.uplink_channel[i] == self.topo.uplink_channel[j])
-        if self.spec.neighbors == "siblings":
-            same &= bool(self.h.parent[i] == self.h.parent[j])
-        return same
+        ci, _ = self.addressing.channel_pairs(self._me, np.array([j], dtype=np.int64))
+        return len(ci) > 0
 
     def intended(self, kind: MsgKind, src: int, dst: int) -> bool:
         """Would the simulator deliver this message to this UAV?"""
         if kind == MsgKind.STATUS:
             from_leader = self.has_leader_all[self.i] and src == self.leader
-            return from_leader or (
-                self.spec.messaging == "broadcast" and self.channel_neighbor(src)
-            )
+            return from_leader or (self.policy.name == "broadcast" and self.channel_neighbor(src))
         if kind == MsgKind.BEACON:
             return self.channel_neighbor(src)
         return dst == self.i
@@ -162,54 +164,26 @@ class AgentCore:
         return out
 
     def absorb(self, t: float, own_pos: FloatArray, inbox: list[Received]) -> None:
-        """Update knowledge with the messages received since the last period (``Comms._absorb``
-        for this UAV's deliveries)."""
+        """Take in the messages received since the last period (the knowledge core for this
+        UAV's deliveries; a radio frame's last hop is its sender)."""
         if not inbox:
             return
         k = len(inbox)
-        dst = np.full(k, self.i, dtype=np.int64)
         src = np.array([m.src for m in inbox], dtype=np.int64)
-        kind = np.array([int(m.kind) for m in inbox], dtype=np.int64)
-        t_arrive = np.array([m.t_arrive for m in inbox])
-        sent_t = np.array([m.t_sent for m in inbox])
-        rss = np.array([m.rss_dbm for m in inbox])
-        band = self.topo.link_band(src, dst)
-        has_rss = np.isfinite(rss)
-        if np.any(has_rss):
-            self.kn = sensing.update_rss(
-                self.kn,
-                dst[has_rss],
-                src[has_rss],
-                rss[has_rss],
-                t_arrive[has_rss],
-                band[has_rss],
-                self.sc.sensing.rss.ewma_weight,
-            )
-        is_state = np.isin(kind, [int(x) for x in STATE_KINDS])
-        if np.any(is_state):
-            d_, s_, st = dst[is_state], src[is_state], sent_t[is_state]
-            pos = np.array([m.pos for m, s in zip(inbox, is_state, strict=True) if s])
-            vel = np.array([m.vel for m, s in zip(inbox, is_state, strict=True) if s])
-            om = np.array([m.omega for m, s in zip(inbox, is_state, strict=True) if s])
-            b = band[is_state]
-            own_est = self._rows(own_pos)
-            self.kn, heard = sensing.absorb_states(
-                self.kn,
-                self.sc.sensing,
-                self.sc.flocking.r2_m,
-                self.leader_all,
-                self.has_leader_all,
-                d_,
-                s_,
-                own_est,
-                pos,
-                vel,
-                om,
-                st,
-                b,
-                t,
-            )
-            self.heard_leader = self.heard_leader or heard
+        got = knowledge.Inbox(
+            dst=np.full(k, self.i, dtype=np.int64),
+            src=src,
+            hop_src=src,
+            kind=np.array([int(m.kind) for m in inbox], dtype=np.int64),
+            t_arrive=np.array([m.t_arrive for m in inbox]),
+            t_sent=np.array([m.t_sent for m in inbox]),
+            rss_dbm=np.array([m.rss_dbm for m in inbox]),
+            pos=np.array([m.pos for m in inbox], dtype=np.float64),
+            vel=np.array([m.vel for m in inbox], dtype=np.float64),
+            omega=np.array([m.omega for m in inbox]),
+        )
+        self.kn, heard = knowledge.take_in(self.rules, self.kn, got, self._rows(own_pos), t)
+        self.heard_leader = self.heard_leader or heard
         if self.ping is not None:
             for m in inbox:
                 if m.kind == MsgKind.PING_REQUEST:
@@ -223,36 +197,13 @@ class AgentCore:
                     self.ping.replies_arrived(np.array([m.ref]), np.array([m.t_arrive]))
 
     def observe(self, t: float, own_pos: FloatArray, own_vel: FloatArray) -> Observation:
-        """The controller's input (``Comms.observe`` in realistic mode), this UAV's row only."""
-        T0 = self.sc.timing.T0_s
-        if len(self.kn.key) and t % 1.0 < T0:
-            self.kn = self.kn.forget(t, 2.0 * self.neighbor_timeout_s)
-        ki, kj = self.kn.key // self.n, self.kn.key % self.n
-        obs, pj = sensing.realistic_observation(
-            self.kn,
-            self.sc.sensing,
-            self.params.r1,
-            self.params.r2,
-            t,
-            self._rows(own_pos),
-            self._rows(own_vel),
-            self.has_leader_all,
-            self._neighbor_ok(ki, kj),
-            self.neighbor_timeout_s,
-            self.radius,
+        """The controller's input (the knowledge core), this UAV's row only."""
+        self.kn, obs, pj = knowledge.observe(
+            self.rules, self.kn, t, self._rows(own_pos), self._rows(own_vel)
         )
-        mine = obs.pair_i == self.i
-        self.threat = [int(j) for j in pj[mine & obs.pair_threat]]
+        ti, tj = knowledge.threat_pairs(obs, pj)
+        self.threat = [int(j) for j in tj[ti == self.i]]
         return observation_row(obs, self.i)
-
-    def _neighbor_ok(self, i: IntArray, j: IntArray) -> NDArray[np.bool_]:
-        """``Comms._neighbor_ok``: pairs the controller may treat as neighbours."""
-        h = self.h
-        if self.spec.neighbors == "all":
-            return i != j
-        if self.sc.flocking.threat_scope == "layer":
-            return (h.layer[i] == h.layer[j]) & (i != j)
-        return (h.parent[i] == h.parent[j]) & self.has_leader_all[i] & (i != j)
 
     def command(self, obs: Observation, t_mission: float | None, own_pos: FloatArray) -> FloatArray:
         """The horizontal target velocity ``(3,)``: the controller's, or the root's trajectory
@@ -313,28 +264,28 @@ class AgentCore:
         return out
 
     def _protocol(self, t: float, speed: float) -> list[Outgoing]:
+        """The messaging core for this UAV's row, its addressed messages as Outgoing."""
         assert self.proto is not None
-        out: list[Outgoing] = []
-        sc = self.sc
         sp, om = np.array([speed]), np.array([self.omega])
-        follower = bool(self.has_leader_all[self.i])
-        if self.spec.messaging == "simfc":
-            self.proto, status = protocol.leader_step(sc.timing, sc.protocol, self.proto, t, sp, om)
-            self.proto, loc, bea = protocol.follower_step(sc.timing, sc.protocol, self.proto, t)
-            if status[0] and self.children:
-                out.extend(Outgoing(MsgKind.STATUS, c) for c in self.children)
-                self.logical["status"] += 1
-            if loc[0] and follower and self.threat:
-                out.extend(Outgoing(MsgKind.LOCATION, j) for j in self.threat)
-                self.logical["location"] += len(self.threat)
-            if bea[0] and follower:
-                out.append(Outgoing(MsgKind.BEACON))
-                self.logical["beacon"] += 1
-        else:
-            self.proto, fire, _ = protocol.follower_step(sc.timing, sc.protocol, self.proto, t)
-            if fire[0]:
-                out.append(Outgoing(MsgKind.STATUS))
-                self.logical["status"] += 1
+        self.proto, due = self.policy.due(self.periods, self.sc.protocol, self.proto, t, sp, om)
+        threat = np.array(self.threat, dtype=np.int64)
+        addressed = self.policy.address(
+            due,
+            self.addressing,
+            (np.full(len(threat), self.i, dtype=np.int64), threat),
+            (np.full(self.n - 1, self.i, dtype=np.int64), self._others),
+            rows=self._me,
+        )
+        out: list[Outgoing] = []
+        for msg in addressed:
+            mine = msg.src == self.i
+            if not np.any(mine):
+                continue
+            if msg.to_channel:  # one frame for whoever hears the channel
+                out.append(Outgoing(msg.kind))
+            else:
+                out.extend(Outgoing(msg.kind, int(j)) for j in msg.dst[mine].tolist())
+            self.logical[msg.kind.name.lower()] += 1 if msg.broadcast else int(mine.sum())
         return out
 
     def _pings(self, t: float, requests: bool) -> list[Outgoing]:
@@ -365,6 +316,6 @@ class AgentCore:
         if msg.dst >= 0:
             return [msg.dst]
         if msg.kind == MsgKind.BEACON:
-            return [j for j in range(self.n) if self.channel_neighbor(j)]
+            return self.channel_neighbors()
         # a broadcast-pattern status: followers and channel neighbours
-        return sorted(set(self.children) | {j for j in range(self.n) if self.channel_neighbor(j)})
+        return sorted(set(self.children) | set(self.channel_neighbors()))
