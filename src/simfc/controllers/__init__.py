@@ -3,91 +3,34 @@
 A controller is one module with a :class:`ControllerSpec` (its control function of the
 :class:`Controller` signature, the neighbour radius it needs, the message pattern it uses) and
 one line here. Entries are ``"module:attribute"`` strings, imported on first use.
+
+A third-party package adds a controller by name through the entry-point group
+``simfc.controllers`` (``my-ctrl = "my_pkg.module:SPEC"``), so pool and Dask workers, fresh
+processes that look controllers up by name, find it too. :func:`check_controller` is the
+checker the project's tests run on every built-in controller.
 """
 
 from __future__ import annotations
 
-import importlib
-from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Literal
-
 from simfc.controllers.base import Controller, FlockingParams, Observation
-from simfc.errors import InputError
-
-
-def _threat_radius(params: FlockingParams) -> float:
-    return 2.0 * params.r1
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """A registered controller.
-
-    Attributes:
-        control: the pure control function.
-        neighbor_radius: the radius (m) within which a UAV must know its neighbours, as a
-            function of the parameters (SIMFC: the threat range, ``2 r1``).
-        neighbors: which neighbours count: ``"siblings"`` (same leader, the paper's N_i) or
-            ``"all"`` (every UAV in range, as boids and Olfati-Saber flock).
-        messaging: ``"simfc"`` (Algorithm 2: adaptive leader period, threat-set gating) or
-            ``"broadcast"`` (every UAV sends its full state to all its neighbours every
-            ``timing.T1_s``, the overhead-blind pattern of the paper's reference [24]).
-    """
-
-    control: Controller
-    neighbor_radius: Callable[[FlockingParams], float] = _threat_radius
-    neighbors: Literal["siblings", "all"] = "siblings"
-    messaging: Literal["simfc", "broadcast"] = "simfc"
-
-
-_REGISTRY: dict[str, str | ControllerSpec] = {
-    "simfc": "simfc.controllers.simfc:SPEC",
-    "apf-lf": "simfc.controllers.apf_lf:SPEC",
-    "boids": "simfc.controllers.boids:SPEC",
-    "olfati-saber": "simfc.controllers.olfati_saber:SPEC",
-}
-
-
-def register(name: str, entry: str | ControllerSpec) -> None:
-    """Register a controller under ``name`` (a spec or a ``"module:attribute"`` string)."""
-    _REGISTRY[name] = entry
-
-
-def names() -> list[str]:
-    """Registered controller names, sorted."""
-    return sorted(_REGISTRY)
-
-
-def spec(name: str) -> ControllerSpec:
-    """The spec of controller ``name``.
-
-    Raises:
-        InputError: naming the valid controllers, if ``name`` is not registered.
-    """
-    entry = _REGISTRY.get(name)
-    if entry is None:
-        raise InputError(
-            "flocking.controller", f"unknown controller {name!r} (valid: {', '.join(names())})"
-        )
-    if isinstance(entry, str):
-        module, _, attr = entry.partition(":")
-        entry = getattr(importlib.import_module(module), attr)
-        assert isinstance(entry, ControllerSpec)
-        _REGISTRY[name] = entry
-    return entry
-
-
-def get(name: str) -> Controller:
-    """The control function of controller ``name``."""
-    return spec(name).control
-
+from simfc.controllers.checker import check_controller
+from simfc.controllers.registry import _REGISTRY as _REGISTRY
+from simfc.controllers.registry import (
+    ENTRY_POINT_GROUP,
+    ControllerSpec,
+    get,
+    names,
+    register,
+    spec,
+)
 
 __all__ = [
+    "ENTRY_POINT_GROUP",
     "Controller",
     "ControllerSpec",
     "FlockingParams",
     "Observation",
+    "check_controller",
     "get",
     "names",
     "register",
