@@ -23,9 +23,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from simfc.scenario import dump_toml
-from simfc.summary import RunResult
-
-TRAJECTORY_COLUMNS = ("t", "id", "x", "y", "z", "vx", "vy", "vz")
+from simfc.summary import TRAJECTORY_COLUMNS, RunResult
 
 
 def _finite(obj: Any) -> Any:

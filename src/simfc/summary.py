@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field
 
 from simfc import metrics as m
 from simfc.neighbors import NeighborList
@@ -20,17 +21,109 @@ from simfc.scenario import Scenario
 from simfc.swarm import SwarmState
 from simfc.world import World
 
+if TYPE_CHECKING:
+    import pandas as pd
+
+TRAJECTORY_COLUMNS = ("t", "id", "x", "y", "z", "vx", "vy", "vz")
 EECR_CLAIM = 0.03  # the paper's claim (Sec. V-A): EECR below 3 % for every pair
 AAD_CLAIM = 0.025  # ... and AAD below 0.025 m/s
 
 
+class PairMetrics(BaseModel):
+    """One follower-leader pair of ``metrics.json`` (eqs (14)-(17), (19)); distances in m."""
+
+    model_config = ConfigDict(frozen=True, extra="allow")
+
+    follower: str
+    leader: str
+    TAD: float
+    AAD: float
+    MAD: float
+    EECR: float | None
+    min_distance: float
+    max_distance: float
+    outside_fraction: float
+
+
+class Claims(BaseModel):
+    """The paper's claims (Sec. V-A), checked on this run."""
+
+    model_config = ConfigDict(frozen=True, populate_by_name=True)
+
+    EECR_below_3pct: bool
+    AAD_below_0_025: bool = Field(alias="AAD_below_0.025")
+    within_r1_r2_after_warmup: bool
+    no_collisions: bool
+
+
+class RunMetrics(BaseModel):
+    """``metrics.json`` as a typed structure (the file on disk is the plain dict).
+
+    The paper's network-wide metrics (``NTAD``, ``NAAD`` eq. (18), ``ACM``, ``NLP`` eq. (20),
+    ``D_L``), the pairs, and the checks; keys not listed here (network counters, energies per
+    UAV, per-kind message statistics, ...) are kept as extra attributes.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="allow")
+
+    scenario: str
+    seed: int
+    controller: str
+    n_uavs: int
+    duration: float
+    steps: int
+    T0: float
+    metric_interval: float
+    pairs: list[PairMetrics]
+    NTAD: float
+    NAAD: float
+    D_L: float
+    ACM: float
+    NLP: int | None = None
+    control_messages: int
+    min_separation: float | None
+    collisions: int
+    max_outside_fraction: float
+    energy_total_J: float
+    claims: Claims
+
+
 @dataclass
 class RunResult:
-    """A finished run: its metrics (``metrics.json``) and recorded trajectory columns."""
+    """A finished run: its metrics (``metrics.json``) and recorded trajectory columns.
+
+    ``metrics`` is the plain dict written to ``metrics.json``; :attr:`typed_metrics` is the same
+    content as a typed structure. The ``*_frame`` methods give pandas DataFrames.
+    """
 
     scenario: Scenario
     metrics: dict[str, Any]
     trajectory: dict[str, NDArray[np.generic]] = field(repr=False)
+
+    @property
+    def typed_metrics(self) -> RunMetrics:
+        """The metrics as a :class:`RunMetrics` (validated; raises on a malformed dict)."""
+        return RunMetrics.model_validate(self.metrics)
+
+    def trajectory_frame(self) -> pd.DataFrame:
+        """One row per UAV per recorded sample: ``t, id, x, y, z, vx, vy, vz`` (SI, ENU)."""
+        import pandas as pd
+
+        return pd.DataFrame({k: self.trajectory[k] for k in TRAJECTORY_COLUMNS})
+
+    def pairs_frame(self) -> pd.DataFrame:
+        """One row per follower-leader pair: ``follower, leader, TAD, AAD, MAD, EECR, ...``."""
+        import pandas as pd
+
+        return pd.DataFrame(self.metrics["pairs"])
+
+    def messages_frame(self) -> pd.DataFrame:
+        """One row per message kind (``status``, ``location``, ``beacon``, pings): messages
+        sent, receptions offered and delivered, delivery ratio, delay mean and 95th percentile."""
+        import pandas as pd
+
+        rows = [{"kind": k, **v} for k, v in sorted(self.metrics.get("messages", {}).items())]
+        return pd.DataFrame(rows)
 
 
 def _clean(x: float) -> float | None:
