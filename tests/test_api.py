@@ -26,7 +26,7 @@ def test_run_by_name_overrides_and_seed_is_the_cli_scenario() -> None:
 
 
 def test_bad_input_is_an_input_error() -> None:
-    with pytest.raises(simfc.InputError, match="flocking.nope"):
+    with pytest.raises(simfc.InputError, match=r"flocking\.nope"):
         simfc.run("line", overrides=["flocking.nope=1"])
     with pytest.raises(simfc.InputError, match="not a run folder"):
         simfc.load_run(Path("/nonexistent-simfc-run"))
