@@ -79,6 +79,25 @@ class Observation:
     def n(self) -> int:
         return int(self.pos.shape[0])
 
+    def row(self, i: int) -> Observation:
+        """Row ``i`` as a one-row Observation (its pairs re-indexed to 0): what a field agent,
+        which knows only itself, gives its controller."""
+        sel = self.pair_i == i
+        r = slice(i, i + 1)
+        return Observation(
+            pos=self.pos[r],
+            vel=self.vel[r],
+            has_leader=self.has_leader[r],
+            leader_pos=self.leader_pos[r],
+            leader_vel=self.leader_vel[r],
+            leader_omega=self.leader_omega[r],
+            leader_age=self.leader_age[r],
+            pair_i=np.zeros(int(sel.sum()), dtype=np.int64),
+            pair_offset=self.pair_offset[sel],
+            pair_vel=self.pair_vel[sel],
+            pair_threat=self.pair_threat[sel],
+        )
+
 
 class Controller(Protocol):
     """The controller signature."""

@@ -49,24 +49,6 @@ def _observation(sc_spec: ControllerSpec, seed: int) -> tuple[Observation, Flock
     return replace(obs, leader_age=rng.uniform(0.0, 0.5, h.n) * has_leader), params
 
 
-def _row(obs: Observation, i: int) -> Observation:
-    sel = obs.pair_i == i
-    r = slice(i, i + 1)
-    return Observation(
-        pos=obs.pos[r],
-        vel=obs.vel[r],
-        has_leader=obs.has_leader[r],
-        leader_pos=obs.leader_pos[r],
-        leader_vel=obs.leader_vel[r],
-        leader_omega=obs.leader_omega[r],
-        leader_age=obs.leader_age[r],
-        pair_i=np.zeros(int(sel.sum()), dtype=np.int64),
-        pair_offset=obs.pair_offset[sel],
-        pair_vel=obs.pair_vel[sel],
-        pair_threat=obs.pair_threat[sel],
-    )
-
-
 def check_controller(name_or_spec: str | ControllerSpec, seeds: int = 3) -> None:
     """Run the controller invariants (raises AssertionError naming the one broken)."""
     s = spec(name_or_spec) if isinstance(name_or_spec, str) else name_or_spec
@@ -98,7 +80,7 @@ def check_controller(name_or_spec: str | ControllerSpec, seeds: int = 3) -> None
             speed = np.hypot(out[:, 0], out[:, 1])
             assert np.all(speed <= params.v_max * (1 + 1e-9)), f"{label}: faster than v_max"
             for i in np.flatnonzero(follow)[:4].tolist():
-                alone = s.control(_row(o, i), params)
+                alone = s.control(o.row(i), params)
                 np.testing.assert_allclose(
                     alone[0], out[i], rtol=0, atol=1e-12,
                     err_msg=f"{label}: row {i} alone differs from row {i} of the whole",

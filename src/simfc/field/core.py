@@ -70,22 +70,8 @@ class Outgoing:
 
 
 def observation_row(obs: Observation, i: int) -> Observation:
-    """Row ``i`` of an Observation, as a one-row Observation (its pairs re-indexed to 0)."""
-    sel = obs.pair_i == i
-    r = slice(i, i + 1)
-    return Observation(
-        pos=obs.pos[r],
-        vel=obs.vel[r],
-        has_leader=obs.has_leader[r],
-        leader_pos=obs.leader_pos[r],
-        leader_vel=obs.leader_vel[r],
-        leader_omega=obs.leader_omega[r],
-        leader_age=obs.leader_age[r],
-        pair_i=np.zeros(int(sel.sum()), dtype=np.int64),
-        pair_offset=obs.pair_offset[sel],
-        pair_vel=obs.pair_vel[sel],
-        pair_threat=obs.pair_threat[sel],
-    )
+    """Row ``i`` of an Observation, as a one-row Observation (:meth:`Observation.row`)."""
+    return obs.row(i)
 
 
 class AgentCore:
