@@ -20,3 +20,16 @@ TRAJECTORIES = "simfc.trajectories"
 def load_entry_points(group: str) -> dict[str, str]:
     """The entry points of ``group`` as ``{name: "module:attribute"}``."""
     return {ep.name: ep.value for ep in entry_points(group=group)}
+
+
+BUILTIN_TRAJECTORIES = ("line", "circle", "waypoints", "track")
+
+# trajectory kinds registered in this process (``simfc.trajectory.register``); the schema
+# checks ``trajectory.kind`` against these, the built-ins and the entry points
+registered_trajectories: set[str] = set()
+
+
+def trajectory_kinds() -> list[str]:
+    """Every trajectory kind a scenario may name, sorted."""
+    extra = registered_trajectories | set(load_entry_points(TRAJECTORIES))
+    return sorted(set(BUILTIN_TRAJECTORIES) | extra)

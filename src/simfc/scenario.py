@@ -20,9 +20,17 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from simfc.errors import InputError
+from simfc.plugins import BUILTIN_TRAJECTORIES, trajectory_kinds
 
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
@@ -130,9 +138,11 @@ class TrajectorySection(_Model):
     (``turn = "left"``) or right, starting on ``heading_deg``.
     ``waypoints``: straight legs through ``waypoints_m`` at ``speed_mps`` (turns are corners).
     ``track``: a recorded track, CSV with columns ``t,x,y`` (s, m, m), e.g. a flown root.
+    Other kinds come from :func:`simfc.trajectory.register` or the ``simfc.trajectories``
+    entry-point group; they read the same keys.
     """
 
-    kind: Literal["line", "circle", "waypoints", "track"] = "line"
+    kind: str = "line"
     length_m: PositiveFloat | None = None
     speed_mps: PositiveFloat = DEFAULT_SPEED_MPS
     heading_deg: float = 0.0
@@ -141,6 +151,15 @@ class TrajectorySection(_Model):
     turn: Literal["left", "right"] = "left"
     waypoints_m: list[Vec2] | None = None
     file: str | None = None
+
+    @field_validator("kind")
+    @classmethod
+    def _kind_known(cls, kind: str) -> str:
+        if kind not in BUILTIN_TRAJECTORIES:
+            valid = trajectory_kinds()
+            if kind not in valid:
+                raise ValueError(f"unknown trajectory kind {kind!r} (valid: {', '.join(valid)})")
+        return kind
 
     @model_validator(mode="after")
     def _kind_fields(self) -> TrajectorySection:

@@ -16,13 +16,16 @@ an array of times. Headings are counter-clockwise from east.
 from __future__ import annotations
 
 import csv
+import importlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
+from simfc import plugins
 from simfc.errors import InputError
 from simfc.scenario import TrajectorySection
 
@@ -212,8 +215,40 @@ def track(data: FloatArray) -> Trajectory:
     )
 
 
+Builder = Callable[[TrajectorySection], Trajectory]
+
+_REGISTRY: dict[str, str | Builder] = {}
+
+
+def register(name: str, builder: str | Builder) -> None:
+    """Add trajectory kind ``name``: ``builder(section) -> Trajectory`` (or its
+    ``"module:function"`` string), reading the ``[trajectory]`` keys it needs. A package can
+    instead declare it in the entry-point group ``simfc.trajectories``, which worker
+    processes also see."""
+    if name in plugins.BUILTIN_TRAJECTORIES:
+        raise ValueError(f"{name!r} is a built-in trajectory kind")
+    _REGISTRY[name] = builder
+    plugins.registered_trajectories.add(name)
+
+
+def _builder(kind: str) -> Builder:
+    entry = _REGISTRY.get(kind)
+    if entry is None:
+        entry = plugins.load_entry_points(plugins.TRAJECTORIES).get(kind)
+    if entry is None:
+        valid = ", ".join(plugins.trajectory_kinds())
+        raise InputError("trajectory.kind", f"unknown trajectory kind {kind!r} (valid: {valid})")
+    if isinstance(entry, str):
+        module, _, attr = entry.partition(":")
+        entry = getattr(importlib.import_module(module), attr)
+        _REGISTRY[kind] = entry
+    return entry
+
+
 def build(section: TrajectorySection) -> Trajectory:
     """The trajectory a ``[trajectory]`` section describes."""
+    if section.kind not in plugins.BUILTIN_TRAJECTORIES:
+        return _builder(section.kind)(section)
     heading = math.radians(section.heading_deg)
     if section.kind == "line":
         assert section.length_m is not None
