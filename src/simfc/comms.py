@@ -100,7 +100,7 @@ class Comms:
         ]
         self.store = MessageStore()
         lay = self.layout
-        self.periods = messaging.Periods(
+        self.periods = protocol.Periods(
             T1_s=lay.per_run([s.timing.T1_s for s in scenarios]),
             T21_s=lay.per_run([s.timing.T21_s for s in scenarios]),
             T22_s=lay.per_run([s.timing.T22_s for s in scenarios]),

@@ -26,22 +26,13 @@ from numpy.typing import NDArray
 from simfc import protocol
 from simfc.network.base import MsgKind
 from simfc.network.topology import RadioTopology
-from simfc.protocol import ProtocolState
+from simfc.protocol import Periods, ProtocolState
 from simfc.scenario import ProtocolSection
 from simfc.swarm import Hierarchy
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
-
-
-@dataclass(frozen=True)
-class Periods:
-    """Protocol periods (s): one value, or one per UAV for a batch whose runs differ."""
-
-    T1_s: float | FloatArray
-    T21_s: float | FloatArray
-    T22_s: float | FloatArray
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,6 @@ unsynchronised devices do. The same functions serve a field agent with ``n = 1``
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -59,15 +58,18 @@ class ProtocolState:
     changes: NDArray[np.int64]
 
 
-class Periods(Protocol):
-    """Where the periods come from: a ``TimingSection``, or per-UAV arrays for a batch."""
+@dataclass(frozen=True)
+class Periods:
+    """Protocol periods (s): one value each (a ``TimingSection`` serves as well), or one per UAV
+    for a batch whose runs differ in timing."""
 
-    @property
-    def T1_s(self) -> float | FloatArray: ...
-    @property
-    def T21_s(self) -> float | FloatArray: ...
-    @property
-    def T22_s(self) -> float | FloatArray: ...
+    T1_s: float | FloatArray
+    T21_s: float | FloatArray
+    T22_s: float | FloatArray
+
+    @classmethod
+    def of(cls, timing: TimingSection) -> Periods:
+        return cls(timing.T1_s, timing.T21_s, timing.T22_s)
 
 
 def concat(parts: list[ProtocolState]) -> ProtocolState:

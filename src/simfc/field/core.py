@@ -100,7 +100,7 @@ class AgentCore:
         )
         self.addressing = messaging.Addressing.build(h, self.topo, self.spec.neighbors)
         self.policy = messaging.policy(self.spec.messaging)
-        self.periods = messaging.Periods(sc.timing.T1_s, sc.timing.T21_s, sc.timing.T22_s)
+        self.periods = protocol.Periods.of(sc.timing)
         self._me = np.array([i], dtype=np.int64)
         self._others = np.delete(np.arange(self.n, dtype=np.int64), i)
         self.radius = self.rules.radius
