@@ -140,7 +140,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from simfc import report, scenario
     from simfc.outdir import RUN_FOLDER, check_out_dir
     from simfc.results import write_run
-    from simfc.simulation import build_world, simulate
+    from simfc.simulation import simulate
+    from simfc.world import build_world
 
     sc = scenario.load(args.scenario, args.overrides)
     build_world(sc)  # every input check before anything runs or is written

@@ -1,11 +1,14 @@
-"""The communication side of the run loop: sensing, Algorithm 2, the network, PingAll.
+"""The simulator's communication side: GNSS, the knowledge and messaging cores, the network,
+PingAll, and the counters behind ACM and NLP.
 
 Each control period, at time t:
 
 1. :meth:`Comms.observe`: GNSS fixes are taken when due; the deliveries that arrived during the
-   previous period update each UAV's knowledge (RSS EWMA of every last-hop sender, leader status,
-   neighbour reports, pings); the knowledge becomes the controller's Observation.
-2. :meth:`Comms.send`: Algorithm 2 decides who sends what now; the messages go to the network
+   previous period go through the knowledge core (:func:`simfc.knowledge.take_in`) and PingAll;
+   the knowledge becomes the controller's Observation (:func:`simfc.knowledge.observe`),
+   returned with the own position estimates and the threat sets as a :class:`Sensed`.
+2. :meth:`Comms.send`: the messaging core (:mod:`simfc.messaging`, Algorithm 2 or a baseline's
+   pattern) addresses this period's messages from that :class:`Sensed`; they go to the network
    backend, which returns what arrives during ``[t, t + T0)``, to be used at ``t + T0``.
 
 So a controller never acts on a message before it could have arrived. With ``sensing.mode =
@@ -25,12 +28,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from simfc import messages, network, protocol, sensing, separation
+from simfc import knowledge, messages, messaging, network, protocol, sensing, separation
+from simfc.batch import BatchLayout, combined_hierarchy
 from simfc.controllers import ControllerSpec
-from simfc.controllers.base import FlockingParams, Observation
+from simfc.controllers.base import Observation
 from simfc.messages import MessageStore
-from simfc.neighbors import directed
-from simfc.network.base import CONTROL_KINDS, Deliveries, MsgKind, NetworkBackend, Transmissions
+from simfc.network.base import CONTROL_KINDS, Deliveries, MsgKind, Transmissions
 from simfc.network.topology import RadioTopology
 from simfc.pingall import PingAll
 from simfc.rng import stream
@@ -41,52 +44,21 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
-STATE_KINDS = (int(MsgKind.STATUS), int(MsgKind.LOCATION), int(MsgKind.BEACON))
-
 
 @dataclass(frozen=True)
-class Periods:
-    """Per-UAV protocol periods (s), for a batch whose runs differ in timing."""
+class Sensed:
+    """What :meth:`Comms.observe` hands on: the Observation, each UAV's own position estimate
+    ``(n, 3)``, the threat-set pairs ``(i, j)`` (where its location messages go) and the
+    deliveries taken into knowledge (None with ideal sensing or when nothing arrived); with
+    the layer separation scheme, the followers that fly off their leader's velocity or have a
+    threat (they beacon faster, :func:`simfc.separation.manoeuvring`)."""
 
-    T1_s: FloatArray
-    T21_s: FloatArray
-    T22_s: FloatArray
-
-
-def combined_hierarchy(hs: list[Hierarchy]) -> tuple[Hierarchy, IntArray]:
-    """One hierarchy of disjoint trees (global indices) and the UAV offset of each run."""
-    off = np.concatenate([[0], np.cumsum([h.n for h in hs])]).astype(np.int64)
-    parent = np.concatenate(
-        [np.where(h.parent >= 0, h.parent + o, -1) for h, o in zip(hs, off, strict=False)]
-    )
-    layer = np.concatenate([h.layer for h in hs])
-    ids = tuple(i for h in hs for i in h.ids)
-    return Hierarchy(ids=ids, parent=parent, layer=layer, root=int(hs[0].root)), off
-
-
-def split_tx(tx: Transmissions, rep_of_uav: IntArray, off: IntArray, R: int) -> list[Transmissions]:
-    """The period's transmissions cut per run, with run-local UAV indices."""
-    row_rep = rep_of_uav[tx.src]
-    rx_rep = row_rep[tx.rx_msg]
-    out = []
-    for r in range(R):
-        rows = np.flatnonzero(row_rep == r)
-        new_index = np.full(tx.m, -1, dtype=np.int64)
-        new_index[rows] = np.arange(len(rows))
-        rx = rx_rep == r
-        out.append(
-            Transmissions(
-                msg_id=tx.msg_id[rows],
-                src=tx.src[rows] - off[r],
-                kind=tx.kind[rows],
-                size_bytes=tx.size_bytes[rows],
-                t_sent=tx.t_sent[rows],
-                broadcast=tx.broadcast[rows],
-                rx_msg=new_index[tx.rx_msg[rx]],
-                rx_dst=tx.rx_dst[rx] - off[r],
-            )
-        )
-    return out
+    observation: Observation
+    own_est: FloatArray
+    threat_i: IntArray
+    threat_j: IntArray
+    inbox: knowledge.Inbox | None = None
+    manoeuvring: BoolArray | None = None
 
 
 class Comms:
@@ -102,9 +74,10 @@ class Comms:
         sc = scenarios[0]  # sections shared by the batch come from the first run
         self.sc, self.scs, self.spec = sc, scenarios, spec
         self.h, self.off = combined_hierarchy(hierarchies)
-        self.R = len(scenarios)
+        self.layout = BatchLayout.of(hierarchies)
+        self.R = self.layout.R
         sizes = [h.n for h in hierarchies]
-        self.rep = np.repeat(np.arange(self.R), sizes)
+        self.rep = self.layout.run
         n = self.h.n
         self.n = n
         self.leader = self.h.leader_of()
@@ -117,33 +90,32 @@ class Comms:
             for h, s in zip(hierarchies, scenarios, strict=True)
         ]
         self.topo = RadioTopology.concat(topos, self.h, self.off)
-        # one backend for the whole batch when the backend can carry one, else one per run
+        # one batch interface, whether the backend carries the batch or one instance per run
         rngs = [stream(s.scenario.seed, "channel") for s in scenarios]
-        many = network.get_many(sc.network.backend)
-        self.batch: network.BatchNetwork | None = (
-            many(scenarios, hierarchies, rngs) if many is not None else None
+        self.net: network.BatchNetwork = network.open_batch(
+            sc.network.backend, scenarios, hierarchies, rngs
         )
-        self.backends: list[NetworkBackend] = (
-            []
-            if self.batch is not None
-            else [
-                network.get(s.network.backend)(s, h, g)
-                for s, h, g in zip(scenarios, hierarchies, rngs, strict=True)
-            ]
-        )
+        self._closed = False
         self.rng_gnss = [stream(s.scenario.seed, "gnss") for s in scenarios]
         self.gnss = [
             sensing.Gnss.start(sc.sensing.gnss, state.pos[a:b], g)
             for a, b, g in zip(self.off[:-1], self.off[1:], self.rng_gnss, strict=True)
         ]
-        # the formation is set up on the ground: every UAV starts knowing its leader's state
-        self.kn = sensing.initial_leader_knowledge(sensing.Knowledge.empty(n), state, self.leader)
         self.store = MessageStore()
-        self.periods = Periods(
-            T1_s=np.repeat([s.timing.T1_s for s in scenarios], sizes),
-            T21_s=np.repeat([s.timing.T21_s for s in scenarios], sizes),
-            T22_s=np.repeat([s.timing.T22_s for s in scenarios], sizes),
+        lay = self.layout
+        self.periods = protocol.Periods(
+            T1_s=lay.per_run([s.timing.T1_s for s in scenarios]),
+            T21_s=lay.per_run([s.timing.T21_s for s in scenarios]),
+            T22_s=lay.per_run([s.timing.T22_s for s in scenarios]),
         )
+        timeout = np.asarray(knowledge.neighbor_timeout_s(sc, self.periods.T1_s))
+        self.rules = knowledge.Rules.build(sc, self.h, self.topo, spec, timeout)
+        self.addressing = messaging.Addressing.build(
+            self.h, self.topo, spec.neighbors, sc.flocking.threat_scope
+        )
+        self.policy = messaging.policy(spec.messaging)
+        # the formation is set up on the ground: every UAV starts knowing its leader's state
+        self.kn = knowledge.start(self.rules, state)
         speed = np.hypot(state.vel[:, 0], state.vel[:, 1])
         parts = [
             protocol.init(
@@ -156,10 +128,7 @@ class Comms:
             )
             for s, a, b in zip(scenarios, self.off[:-1], self.off[1:], strict=True)
         ]
-        self.proto = protocol.concat(parts)
-        if spec.messaging == "broadcast":
-            # the overhead-blind pattern of [24]: every UAV on the same fixed period from take-off
-            self.proto = replace(self.proto, location_due=np.zeros(n))
+        self.proto = self.policy.start(protocol.concat(parts))
         self.ping = (
             PingAll.start_many(
                 sc.pingall, sizes, [stream(s.scenario.seed, "ping") for s in scenarios]
@@ -169,6 +138,7 @@ class Comms:
         )
         self.jitter_s = sc.network.send_jitter_s
         self._host = [stream(s.scenario.seed, "host") for s in scenarios]
+        # each UAV's control tick sits a fixed U[0, tick_spread_s) after the common grid
         self.tick_phase = np.concatenate(
             [
                 stream(s.scenario.seed, "clock").random(h.n) * s.network.tick_spread_s
@@ -176,12 +146,6 @@ class Comms:
             ]
         )
         self.pending = Deliveries()
-        self.params = FlockingParams.from_section(sc.flocking)
-        self.radius = spec.neighbor_radius(self.params)
-        self.threat_i = np.zeros(0, dtype=np.int64)
-        self.threat_j = np.zeros(0, dtype=np.int64)
-        self.manoeuvring: BoolArray | None = None
-        self.nb_timeout = 3.0 * np.maximum(self.periods.T1_s, sc.protocol.beacon_s)
         R = self.R
         self.age_sum = np.zeros(R)
         self.age_max = np.zeros(R)
@@ -198,12 +162,6 @@ class Comms:
             table[kind] += np.bincount(self.rep[uav], minlength=self.R)
 
     # ------------------------------------------------------------------ sensing
-
-    def _neighbor_ok(self, i: IntArray, j: IntArray) -> BoolArray:
-        """Pairs the controller may treat as neighbours (:func:`separation.neighbor_ok`)."""
-        return separation.neighbor_ok(
-            self.h, self.spec.neighbors, self.sc.flocking.threat_scope, i, j
-        )
 
     def _tally(self) -> tuple[Deliveries, IntArray, FloatArray] | None:
         """Take the previous period's deliveries and count them: (deliveries, kinds, stamps)."""
@@ -232,15 +190,17 @@ class Comms:
         control period is left to use it)."""
         self._tally()
 
-    def _absorb(self, t: float, own_est: FloatArray) -> None:
-        """Update knowledge with the deliveries of the previous period."""
+    def _absorb(self, t: float, own_est: FloatArray) -> knowledge.Inbox | None:
+        """Take in the deliveries of the previous period: knowledge, then PingAll."""
         got = self._tally()
         if got is None:
-            return
+            return None
         dl, kind, sent_t = got
         src = self.store.lookup(dl.msg_id, "src").astype(np.int64)
+        inbox = None
         if not self.ideal:  # ideal sensing knows the truth: no knowledge to keep
-            self._learn(t, own_est, dl, kind, src, sent_t)
+            inbox = self._inbox(dl, kind, src, sent_t)
+            self.kn, _ = knowledge.take_in(self.rules, self.kn, inbox, own_est, t)
         if self.ping is not None:
             req = kind == int(MsgKind.PING_REQUEST)
             if np.any(req):
@@ -249,50 +209,33 @@ class Comms:
             if np.any(rep):
                 ref = self.store.lookup(dl.msg_id[rep], "ref").astype(np.int64)
                 self.ping.replies_arrived(ref, dl.t_arrive[rep])
+        return inbox
 
-    def _learn(
-        self,
-        t: float,
-        own_est: FloatArray,
-        dl: Deliveries,
-        kind: IntArray,
-        src: IntArray,
-        sent_t: FloatArray,
-    ) -> None:
-        """Knowledge from the period's deliveries: RSS of every last-hop sender, states."""
-        band = self.topo.link_band(dl.hop_src, dl.dst)
-        self.kn = sensing.update_rss(
-            self.kn,
-            dl.dst,
-            dl.hop_src,
-            dl.rss_dbm,
-            dl.t_arrive,
-            band,
-            self.sc.sensing.rss.ewma_weight,
+    def _inbox(
+        self, dl: Deliveries, kind: IntArray, src: IntArray, sent_t: FloatArray
+    ) -> knowledge.Inbox:
+        """The deliveries with their messages' contents (state columns only for states)."""
+        pos = np.zeros((dl.d, 3))
+        vel = np.zeros((dl.d, 3))
+        omega = np.zeros(dl.d)
+        st = np.flatnonzero(np.isin(kind, knowledge.STATE_KINDS))
+        if len(st):
+            ids = dl.msg_id[st]
+            pos[st] = self.store.lookup(ids, "pos")
+            vel[st] = self.store.lookup(ids, "vel")
+            omega[st] = self.store.lookup(ids, "omega")
+        return knowledge.Inbox(
+            dst=dl.dst,
+            src=src,
+            hop_src=dl.hop_src,
+            kind=kind,
+            t_arrive=dl.t_arrive,
+            t_sent=sent_t,
+            rss_dbm=dl.rss_dbm,
+            pos=pos,
+            vel=vel,
+            omega=omega,
         )
-        is_state = np.isin(kind, STATE_KINDS)
-        if np.any(is_state):
-            d_, s_ = dl.dst[is_state], src[is_state]
-            pos = self.store.lookup(dl.msg_id[is_state], "pos").astype(np.float64)
-            vel = self.store.lookup(dl.msg_id[is_state], "vel").astype(np.float64)
-            om = self.store.lookup(dl.msg_id[is_state], "omega").astype(np.float64)
-            st = sent_t[is_state]
-            self.kn, _ = sensing.absorb_states(
-                self.kn,
-                self.sc.sensing,
-                self.sc.flocking.r2_m,
-                self.leader,
-                self.has_leader,
-                d_,
-                s_,
-                own_est,
-                pos,
-                vel,
-                om,
-                st,
-                self.topo.link_band(s_, d_),
-                t,
-            )
 
     def _own_estimate(self, t: float, state: SwarmState) -> FloatArray:
         if self.ideal:
@@ -314,61 +257,39 @@ class Comms:
         pj: IntArray,
         off: FloatArray,
         d: FloatArray,
-    ) -> tuple[Observation, FloatArray]:
-        """The controller's input at ``t``, and each UAV's own position estimate.
+    ) -> Sensed:
+        """The controller's input at ``t``, the own position estimates and the threat sets.
 
         ``pi, pj, off, d``: the true neighbour pairs (i < j) closer than the neighbour list's
         cutoff, used by ideal sensing only.
         """
         own_est = self._own_estimate(t, state)
-        self._absorb(t, own_est)
-        r2 = self.sc.flocking.r2_m
+        inbox = self._absorb(t, own_est)
         if self.ideal:
-            keep = self._neighbor_ok(pi, pj) & (d < self.radius)
-            i, j, poff = directed(pi, pj, off, keep)
-            obs = sensing.ideal_observation(
-                state,
-                self.leader,
-                self.has_leader,
-                i,
-                j,
-                poff,
-                self.params.threat,
-                self.params.horizon_s,
-            )
+            obs, j = knowledge.ideal_observe(self.rules, state, pi, pj, off, d)
         else:
-            if len(self.kn.key) and t % 1.0 < self.sc.timing.T0_s:
-                self.kn = self.kn.forget(t, 2.0 * self.nb_timeout[self.kn.key // self.n])
-            ki, kj = self.kn.key // self.n, self.kn.key % self.n
-            obs, j = sensing.realistic_observation(
-                self.kn,
-                self.sc.sensing,
-                self.params.threat,
-                r2,
-                t,
-                own_est,
-                state.vel,
-                self.has_leader,
-                self._neighbor_ok(ki, kj),
-                self.nb_timeout[ki],
-                self.radius,
-                range_threat=self.sc.flocking.threat_scope == "layer",
-                horizon_s=self.params.horizon_s,
-            )
-            f = self.has_leader
-            self.age_sum += np.bincount(
-                self.rep[f], weights=obs.leader_age[f], minlength=self.R
-            ) / np.maximum(np.bincount(self.rep[f], minlength=self.R), 1)
-            np.maximum.at(self.age_max, self.rep[f], obs.leader_age[f])
-            self.age_samples += 1
-            lost = f & ~obs.has_leader
-            self.holding += np.bincount(self.rep[lost], minlength=self.R)
-        if self.sc.flocking.threat_scope == "layer":
-            self.manoeuvring = separation.manoeuvring(obs, self.sc.protocol.speed_threshold_mps)
-        # the threat set of each UAV, for its location messages
-        self.threat_i = obs.pair_i[obs.pair_threat]
-        self.threat_j = j[obs.pair_threat]
-        return obs, own_est
+            self.kn, obs, j = knowledge.observe(self.rules, self.kn, t, own_est, state.vel)
+            self._count_ages(obs)
+        ti, tj = knowledge.threat_pairs(obs, j)
+        man = (
+            separation.manoeuvring(obs, self.sc.protocol.speed_threshold_mps)
+            if self.rules.layer_scheme
+            else None
+        )
+        return Sensed(
+            observation=obs, own_est=own_est, threat_i=ti, threat_j=tj, inbox=inbox, manoeuvring=man
+        )
+
+    def _count_ages(self, obs: Observation) -> None:
+        """Age of the leader knowledge the followers act on (for metrics.json)."""
+        f = self.has_leader
+        self.age_sum += np.bincount(
+            self.rep[f], weights=obs.leader_age[f], minlength=self.R
+        ) / np.maximum(np.bincount(self.rep[f], minlength=self.R), 1)
+        np.maximum.at(self.age_max, self.rep[f], obs.leader_age[f])
+        self.age_samples += 1
+        lost = f & ~obs.has_leader
+        self.holding += np.bincount(self.rep[lost], minlength=self.R)
 
     # ------------------------------------------------------------------ sending
 
@@ -383,109 +304,43 @@ class Comms:
             "ref": np.full(self.n, -1, dtype=np.int64),
         }
 
-    def send(
-        self, t: float, state: SwarmState, own_est: FloatArray, pi: IntArray, pj: IntArray
-    ) -> None:
-        """Algorithm 2 at ``t``: build the period's messages and hand them to the network.
+    def send(self, t: float, state: SwarmState, sensed: Sensed, pi: IntArray, pj: IntArray) -> None:
+        """The messaging core at ``t``: build the period's messages, hand them to the network.
 
         ``pi, pj``: the true neighbour pairs closer than the neighbour list's cutoff: the UAVs
         whose frames a beacon or state broadcast is evaluated at.
         """
-        sc, topo = self.sc, self.topo
-        pay = self._payload(t, state, own_est)
-        parts: list[Transmissions] = []
+        sizes = {
+            MsgKind.STATUS: self.sc.protocol.status_bytes,
+            MsgKind.LOCATION: self.sc.protocol.location_bytes,
+            MsgKind.BEACON: self.sc.protocol.location_bytes,
+        }
+        pay = self._payload(t, state, sensed.own_est)
         speed = np.hypot(state.vel[:, 0], state.vel[:, 1])
-        same = separation.hears_beacon(
-            self.h, topo.uplink_channel, self.spec.neighbors, sc.flocking.threat_scope, pi, pj
+        self.proto, due = self.policy.due(
+            self.periods, self.sc.protocol, self.proto, t, speed, state.omega, sensed.manoeuvring
         )
-        ci = np.concatenate([pi[same], pj[same]])
-        cj = np.concatenate([pj[same], pi[same]])
-        bytes_ = sc.protocol
-        if self.spec.messaging == "simfc":
-            self.proto, status = protocol.leader_step(
-                self.periods, sc.protocol, self.proto, t, speed, state.omega
-            )
-            self.proto, loc, bea = protocol.follower_step(
-                self.periods, sc.protocol, self.proto, t, self.manoeuvring
-            )
-            loc &= self.has_leader
-            bea &= self.has_leader
-            c = np.flatnonzero(self.has_leader & status[self.leader])
-            if len(c):
-                parts.append(
-                    messages.broadcasts(
-                        topo,
-                        self.store,
-                        t,
-                        MsgKind.STATUS,
-                        bytes_.status_bytes,
-                        self.h.parent[c],
-                        c,
-                        pay,
-                    )
+        addressed = self.policy.address(
+            due, self.addressing, (sensed.threat_i, sensed.threat_j), (pi, pj)
+        )
+        parts: list[Transmissions] = []
+        for msg in addressed:
+            if msg.broadcast:
+                tx = messages.broadcasts(
+                    self.topo, self.store, t, msg.kind, sizes[msg.kind], msg.src, msg.dst, pay
                 )
-                self._count(self.logical, int(MsgKind.STATUS), np.flatnonzero(status))
-                self.status_log.append((t, np.flatnonzero(status & self.is_leader)))
-            sel = loc[self.threat_i]
-            if np.any(sel):
-                si, sj = self.threat_i[sel], self.threat_j[sel]
+                parts.append(_drop_self(tx))
+            else:
+                cols = {k: v[msg.src] for k, v in pay.items()}
+                times = np.full(len(msg.src), t)
                 parts.append(
                     messages.unicasts(
-                        self.store,
-                        np.full(len(si), t),
-                        MsgKind.LOCATION,
-                        bytes_.location_bytes,
-                        si,
-                        sj,
-                        {k: v[si] for k, v in pay.items()},
+                        self.store, times, msg.kind, sizes[msg.kind], msg.src, msg.dst, cols
                     )
                 )
-                self._count(self.logical, int(MsgKind.LOCATION), si)
-            senders = np.flatnonzero(bea)
-            if len(senders):
-                sel = bea[ci]
-                lonely = np.setdiff1d(senders, ci[sel])  # nobody near: the frame still goes out
-                s_all = np.concatenate([ci[sel], lonely])
-                r_all = np.concatenate([cj[sel], lonely])
-                parts.append(
-                    _drop_self(
-                        messages.broadcasts(
-                            topo,
-                            self.store,
-                            t,
-                            MsgKind.BEACON,
-                            bytes_.location_bytes,
-                            s_all,
-                            r_all,
-                            pay,
-                        )
-                    )
-                )
-                self._count(self.logical, int(MsgKind.BEACON), senders)
-        else:  # "broadcast": every UAV, every T1, its full state to followers and neighbours
-            self.proto, fire, _ = protocol.follower_step(self.periods, sc.protocol, self.proto, t)
-            senders = np.flatnonzero(fire)
-            if len(senders):
-                kids = np.flatnonzero(self.has_leader & fire[self.leader])
-                sel = fire[ci]
-                s_all = np.concatenate([self.h.parent[kids], ci[sel], senders])
-                r_all = np.concatenate([kids, cj[sel], senders])
-                parts.append(
-                    _drop_self(
-                        messages.broadcasts(
-                            topo,
-                            self.store,
-                            t,
-                            MsgKind.STATUS,
-                            bytes_.status_bytes,
-                            s_all,
-                            r_all,
-                            pay,
-                        )
-                    )
-                )
-                self._count(self.logical, int(MsgKind.STATUS), senders)
-                self.status_log.append((t, senders))
+            self._count(self.logical, int(msg.kind), msg.senders)
+            if msg.kind == MsgKind.STATUS:
+                self.status_log.append((t, msg.senders))
         if self.ping is not None:
             parts.extend(self._pings(t, pay))
         tx = Transmissions.concat(parts)
@@ -511,24 +366,7 @@ class Comms:
         return out
 
     def _network(self, t: float, pos: FloatArray, tx: Transmissions) -> Deliveries:
-        T0 = self.sc.timing.T0_s
-        if self.batch is not None:
-            return self.batch.step(t, T0, pos, tx)
-        if self.R == 1:
-            return self.backends[0].step(t, T0, pos, tx)
-        out = []
-        for r, part in enumerate(split_tx(tx, self.rep, self.off, self.R)):
-            a, b = self.off[r], self.off[r + 1]
-            dl = self.backends[r].step(t, T0, pos[a:b], part)
-            out.append(Deliveries(dl.msg_id, dl.dst + a, dl.t_arrive, dl.hop_src + a, dl.rss_dbm))
-        return Deliveries(
-            *(
-                np.concatenate(c)
-                for c in zip(
-                    *((d.msg_id, d.dst, d.t_arrive, d.hop_src, d.rss_dbm) for d in out), strict=True
-                )
-            )
-        )
+        return self.net.step(t, self.sc.timing.T0_s, pos, tx)
 
     def _pings(self, t: float, pay: dict[str, NDArray[np.generic]]) -> list[Transmissions]:
         assert self.ping is not None
@@ -592,7 +430,7 @@ class Comms:
                 "delay_p95_s": float(np.percentile(delays, 95)) if len(delays) else None,
             }
         a, b = self.off[r], self.off[r + 1]
-        stats = self.batch.stats_of(r) if self.batch is not None else self.backends[r].stats()
+        stats = self.net.stats_of(r)
         out: dict[str, Any] = {
             "ACM": control / duration_s if duration_s > 0 else 0.0,
             "control_messages": control,
@@ -612,10 +450,10 @@ class Comms:
         return out
 
     def close(self) -> None:
-        if self.batch is not None:
-            self.batch.close()
-        for b in self.backends:
-            b.close()
+        """Release the network backend (once)."""
+        if not self._closed:
+            self._closed = True
+            self.net.close()
 
 
 def _drop_self(tx: Transmissions) -> Transmissions:

@@ -210,10 +210,10 @@ BASE_BYTES = 200_000_000  # the interpreter, numpy, scipy, pyarrow (115 MiB meas
 def memory_estimate_bytes(scenario: Scenario, n_uavs: int | None = None) -> int:
     """An estimate of a run's peak memory (bytes): per UAV, per recorded sample, per metric
     sample, plus the interpreter's share."""
-    from simfc.scenario import root_duration_s
+    from simfc.world import run_duration_s
 
     n = swarm_size(scenario.swarm) if n_uavs is None else n_uavs
-    duration = root_duration_s(scenario)
+    duration = run_duration_s(scenario)
     records = duration / max(scenario.metrics.record_interval_s, scenario.timing.T0_s) + 1
     samples = duration / max(scenario.metrics.interval_s, scenario.timing.T0_s) + 1
     per_uav = BYTES_PER_UAV + records * BYTES_PER_RECORD + samples * BYTES_PER_METRIC_SAMPLE
@@ -259,6 +259,6 @@ def _gib(n: int) -> str:
 
 
 def _fmt_s(scenario: Scenario) -> str:
-    from simfc.scenario import root_duration_s
+    from simfc.world import run_duration_s
 
-    return f"{root_duration_s(scenario):g} s"
+    return f"{run_duration_s(scenario):g} s"

@@ -30,9 +30,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from simfc.scenario import dump_toml
-from simfc.simulation import RunResult
+from simfc.summary import TRAJECTORY_COLUMNS, RunResult
 
-TRAJECTORY_COLUMNS = ("t", "id", "x", "y", "z", "vx", "vy", "vz")
 RUN_FILES = ("metrics.json", "scenario.toml", "trajectory.parquet")  # what a run folder holds
 BROADCAST_COLUMNS = ("t", "id")
 LEADER_AGE_COLUMNS = ("t", "id", "leader_age")

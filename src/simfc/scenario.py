@@ -14,7 +14,6 @@ Units are SI throughout and carried in the key names (``r1_m``, ``T0_s``, ``v_ma
 
 from __future__ import annotations
 
-import math
 import re
 import tomllib
 from importlib import resources
@@ -22,10 +21,18 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from simfc import limits as lim
 from simfc.errors import InputError
+from simfc.plugins import BUILTIN_TRAJECTORIES, trajectory_kinds
 
 # every number is finite and in a range (simfc.limits; docs/model.md, "Input limits")
 PositiveFloat = Annotated[float, Field(gt=0.0, le=lim.MAX_MAGNITUDE, allow_inf_nan=False)]
@@ -150,9 +157,11 @@ class TrajectorySection(_Model):
     (``turn = "left"``) or right, starting on ``heading_deg``.
     ``waypoints``: straight legs through ``waypoints_m`` at ``speed_mps`` (turns are corners).
     ``track``: a recorded track, CSV with columns ``t,x,y`` (s, m, m), e.g. a flown root.
+    Other kinds come from :func:`simfc.trajectory.register` or the ``simfc.trajectories``
+    entry-point group; they read the same keys.
     """
 
-    kind: Literal["line", "circle", "waypoints", "track"] = "line"
+    kind: str = "line"
     length_m: lim.PathLength | None = None
     speed_mps: lim.Speed = DEFAULT_SPEED_MPS
     heading_deg: lim.Angle = 0.0
@@ -161,6 +170,15 @@ class TrajectorySection(_Model):
     turn: Literal["left", "right"] = "left"
     waypoints_m: Annotated[list[Vec2], Field(max_length=lim.MAX_LIST)] | None = None
     file: str | None = None
+
+    @field_validator("kind")
+    @classmethod
+    def _kind_known(cls, kind: str) -> str:
+        if kind not in BUILTIN_TRAJECTORIES:
+            valid = trajectory_kinds()
+            if kind not in valid:
+                raise ValueError(f"unknown trajectory kind {kind!r} (valid: {', '.join(valid)})")
+        return kind
 
     @model_validator(mode="after")
     def _kind_fields(self) -> TrajectorySection:
@@ -612,17 +630,3 @@ def dump_toml(scenario: Scenario) -> str:
     """The fully resolved scenario as TOML; :func:`validate` of it gives the same scenario."""
     data = scenario.model_dump(mode="json", exclude_none=True)
     return tomli_w.dumps(data)
-
-
-def root_duration_s(scenario: Scenario) -> float:
-    """The run's duration: ``scenario.duration_s`` or the time the root's path takes."""
-    if scenario.scenario.duration_s is not None:
-        return scenario.scenario.duration_s
-    from simfc.trajectory import build as build_trajectory
-
-    return build_trajectory(scenario.trajectory).duration_s
-
-
-def steps(scenario: Scenario) -> int:
-    """Number of control periods T0 in the run."""
-    return max(1, math.ceil(root_duration_s(scenario) / scenario.timing.T0_s - 1e-9))
