@@ -37,26 +37,39 @@ from collections.abc import Callable
 from typing import Any
 
 from simfc.errors import InputError
+from simfc.field.autopilot import (
+    ALT_HOLD,
+    ARDUPILOT_MODES,
+    AUTO,
+    BRAKE,
+    GUIDED,
+    LAND,
+    LOITER,
+    RTL,
+    STABILIZE,
+    Autopilot,
+    detect,
+)
 
-# ArduPilot Copter flight modes (HEARTBEAT.custom_mode)
-STABILIZE = 0
-ALT_HOLD = 2
-AUTO = 3
-GUIDED = 4
-LOITER = 5
-RTL = 6
-LAND = 9
-BRAKE = 17
-MODE_NAMES = {
-    STABILIZE: "STABILIZE",
-    ALT_HOLD: "ALT_HOLD",
-    AUTO: "AUTO",
-    GUIDED: "GUIDED",
-    LOITER: "LOITER",
-    RTL: "RTL",
-    LAND: "LAND",
-    BRAKE: "BRAKE",
-}
+__all__ = [
+    "ALT_HOLD",
+    "AUTO",
+    "BRAKE",
+    "GUIDED",
+    "LAND",
+    "LOITER",
+    "RTL",
+    "STABILIZE",
+    "LinkLostError",
+    "SetupError",
+    "VehicleLink",
+    "mavutil",
+    "mode_name",
+    "parse_endpoint",
+]
+
+# ArduPilot Copter flight modes (HEARTBEAT.custom_mode), kept here for the agent and the tests
+MODE_NAMES = ARDUPILOT_MODES
 
 # SET_POSITION_TARGET_LOCAL_NED.type_mask: ignore x, y, z (1, 2, 4), ax, ay, az (64, 128, 256),
 # yaw (1024) and yaw rate (2048); use vx, vy, vz
@@ -132,7 +145,13 @@ def parse_endpoint(endpoint: str) -> tuple[str, dict[str, Any]]:
 class VehicleLink:
     """An open MAVLink connection to one autopilot (see the module docstring)."""
 
-    def __init__(self, conn: Any, endpoint: str, link_timeout_s: float) -> None:
+    def __init__(
+        self,
+        conn: Any,
+        endpoint: str,
+        link_timeout_s: float,
+        autopilot: Autopilot | None = None,
+    ) -> None:
         self.conn = conn
         self.mav = conn.mav
         self.endpoint = endpoint
@@ -142,6 +161,13 @@ class VehicleLink:
         self.target_component = 0
         self.mode = -1
         self.armed = False
+        self.autopilot = autopilot  # None: detected from the first vehicle heartbeat
+        self.heartbeat_autopilot = -1  # the HEARTBEAT's autopilot field (3 ArduPilot, 12 PX4)
+        self.fix_type = -1  # GPS_RAW_INT.fix_type (-1: none received; 3: 3-D fix)
+        self.sensors_health = -1  # SYS_STATUS.onboard_control_sensors_health (-1: none yet)
+        self.home_seen = False  # a HOME_POSITION arrived
+        self.local_seen = False  # a LOCAL_POSITION_NED arrived
+        self._param_waiters: dict[str, list[asyncio.Future[float]]] = {}
         self.last_heartbeat = -math.inf  # time.monotonic() of the last vehicle heartbeat
         self.lost: asyncio.Future[str] = asyncio.get_running_loop().create_future()
         self._handlers: dict[str, list[Callable[[Any], None]]] = {}
@@ -157,7 +183,11 @@ class VehicleLink:
 
     @classmethod
     async def connect(
-        cls, endpoint: str, timeout_s: float = 10.0, link_timeout_s: float = 5.0
+        cls,
+        endpoint: str,
+        timeout_s: float = 10.0,
+        link_timeout_s: float = 5.0,
+        autopilot: Autopilot | None = None,
     ) -> VehicleLink:
         """Open the connection, retrying a refused TCP connection until ``timeout_s``.
 
@@ -187,7 +217,7 @@ class VehicleLink:
             finally:
                 socket.setdefaulttimeout(old)
             await asyncio.sleep(0.5)
-        link = cls(conn, endpoint, link_timeout_s)
+        link = cls(conn, endpoint, link_timeout_s, autopilot)
         link._start()
         return link
 
@@ -253,6 +283,9 @@ class VehicleLink:
                 self.target_component = m.get_srcComponent()
             elif m.get_srcSystem() != self.target_system:
                 return
+            self.heartbeat_autopilot = int(m.autopilot)
+            if self.autopilot is None:
+                self.autopilot = detect(int(m.autopilot))
             self.mode = int(m.custom_mode)
             self.armed = bool(m.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
             self.last_heartbeat = time.monotonic()
@@ -263,6 +296,19 @@ class VehicleLink:
             fut = self._acks.get(int(m.command))
             if fut is not None and not fut.done():
                 fut.set_result(int(m.result))
+        elif kind == "GPS_RAW_INT":
+            self.fix_type = int(m.fix_type)
+        elif kind == "SYS_STATUS":
+            self.sensors_health = int(m.onboard_control_sensors_health)
+        elif kind == "HOME_POSITION":
+            self.home_seen = True
+        elif kind == "LOCAL_POSITION_NED":
+            self.local_seen = True
+        elif kind == "PARAM_VALUE":
+            name = m.param_id if isinstance(m.param_id, str) else bytes(m.param_id).decode()
+            for fut in self._param_waiters.pop(name.rstrip("\x00"), []):
+                if not fut.done():
+                    fut.set_result(float(m.param_value))
         elif kind == "STATUSTEXT":
             text = m.text if isinstance(m.text, str) else bytes(m.text).decode(errors="replace")
             self.statustext.append(text.rstrip("\x00"))
@@ -349,9 +395,90 @@ class VehicleLink:
         deadline = time.monotonic() + timeout_s
         while self.mode != mode:
             if time.monotonic() > deadline:
-                raise SetupError(f"the vehicle did not enter {mode_name(mode)} (mode {mode})")
-            await self.command(cmd, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode, timeout_s=retry_s)
+                raise SetupError(f"the vehicle did not enter {self.mode_name(mode)} (mode {mode})")
+            params = self.flavour.set_mode_params(mode)
+            await self.command(cmd, *params, timeout_s=retry_s)
             await self.next_heartbeat(retry_s * 2)
+
+    @property
+    def flavour(self) -> Autopilot:
+        """The autopilot family (ArduPilot until a heartbeat says otherwise)."""
+        return self.autopilot if self.autopilot is not None else detect(self.heartbeat_autopilot)
+
+    def mode_name(self, mode: int | None = None) -> str:
+        """The name of ``mode`` (default: the current mode) for this autopilot."""
+        mode = self.mode if mode is None else mode
+        return "-" if mode < 0 else self.flavour.mode_name(mode)
+
+    async def land(self, timeout_s: float = 15.0, retry_s: float = 1.0) -> None:
+        """Land: LAND by DO_SET_MODE on ArduPilot; MAV_CMD_NAV_LAND (21, position NaN: here) on
+        PX4, which enters AUTO.LAND. Repeated until the heartbeat shows the land mode.
+
+        Raises:
+            SetupError: not shown within ``timeout_s``. LinkLostError.
+        """
+        ap = self.flavour
+        if ap.name != "px4":
+            await self.set_mode(ap.land, timeout_s, retry_s)
+            return
+        cmd = mavutil().mavlink.MAV_CMD_NAV_LAND
+        deadline = time.monotonic() + timeout_s
+        while self.mode != ap.land:
+            if time.monotonic() > deadline:
+                raise SetupError("the vehicle did not enter AUTO.LAND")
+            nan = math.nan
+            await self.command(cmd, 0, 0, 0, nan, nan, nan, nan, timeout_s=retry_s)
+            await self.next_heartbeat(retry_s * 2)
+
+    def prearm_missing(self) -> list[str]:
+        """What PX4 still lacks before it can arm (empty: ready): a 3-D GNSS fix
+        (GPS_RAW_INT), HOME_POSITION, LOCAL_POSITION_NED and the pre-arm check bit of
+        SYS_STATUS's sensor health."""
+        prearm = int(mavutil().mavlink.MAV_SYS_STATUS_PREARM_CHECK)
+        missing = []
+        if self.fix_type < 3:
+            missing.append("3-D GNSS fix")
+        if not self.home_seen:
+            missing.append("HOME_POSITION")
+        if not self.local_seen:
+            missing.append("LOCAL_POSITION_NED")
+        if self.sensors_health < 0 or not self.sensors_health & prearm:
+            missing.append("pre-arm checks")
+        return missing
+
+    async def request_message(self, message_id: int) -> int | None:
+        """MAV_CMD_REQUEST_MESSAGE (512): send ``message_id`` once."""
+        return await self.command(mavutil().mavlink.MAV_CMD_REQUEST_MESSAGE, message_id)
+
+    async def get_param(self, name: str, timeout_s: float = 1.0, tries: int = 3) -> float | None:
+        """PARAM_REQUEST_READ ``name`` (by id, index -1); its PARAM_VALUE, None if unanswered."""
+        for _ in range(tries):
+            fut: asyncio.Future[float] = asyncio.get_running_loop().create_future()
+            self._param_waiters.setdefault(name, []).append(fut)
+            self.mav.param_request_read_send(
+                self.target_system, self.target_component, name.encode(), -1
+            )
+            if await self._until(fut, timeout_s):
+                return fut.result()
+        return None
+
+    async def set_param(
+        self, name: str, value: float, timeout_s: float = 1.0, tries: int = 3
+    ) -> float | None:
+        """PARAM_SET ``name`` (REAL32) until the PARAM_VALUE echo; the value the vehicle holds
+        now (None if it never answered)."""
+        real32 = int(mavutil().mavlink.MAV_PARAM_TYPE_REAL32)
+        for _ in range(tries):
+            fut: asyncio.Future[float] = asyncio.get_running_loop().create_future()
+            self._param_waiters.setdefault(name, []).append(fut)
+            self.mav.param_set_send(
+                self.target_system, self.target_component, name.encode(), float(value), real32
+            )
+            if await self._until(fut, timeout_s) and abs(fut.result() - value) <= 1e-3 * max(
+                1.0, abs(value)
+            ):
+                return fut.result()
+        return await self.get_param(name, timeout_s, 1)
 
     async def arm(
         self, timeout_s: float = 120.0, retry_s: float = 1.0, log: Callable[[str], None] = print
