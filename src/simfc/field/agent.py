@@ -11,16 +11,23 @@ stamps (UNIX time, like MAVLink 2 signing's), the link watchdog, and set-up time
 received message's send time on the vehicle clock is its arrival time less its network delay
 (wall clock) times the vehicle clock's measured rate.
 
-Life of an agent: connect (tcp/udp/serial) and wait for a heartbeat; request telemetry;
-GUIDED; arm (retried while the autopilot refuses); take off to the UAV's layer altitude;
-fly. Every UAV greets every other with a BEACON each second until the mission starts; the root
-starts its trajectory once every UAV has reported itself airborne (or after ``start_timeout_s``)
-and the mission flag spreads with every message. The mission lasts ``duration_s`` of vehicle
-time, then (or on SIGINT/SIGTERM) the agent lands (LAND) or, as asked, hands over in LOITER or
-just stops commanding. Failsafes: a follower whose leader has been silent for
-``sensing.leader_timeout_s`` holds its position (velocity setpoints toward the point where
-the silence was noticed; ``HOLD`` in its status, ``leader_silent`` in its log) until the
-leader is heard again; if the vehicle link is lost, the agent stops and exits with status 3.
+Life of an agent: connect (tcp/udp/serial) and wait for a heartbeat (its ``autopilot`` field
+says ArduPilot or PX4, unless ``--autopilot`` does); request telemetry; check the autopilot's
+speed caps (:mod:`simfc.field.limits`); take off the autopilot's way
+(:mod:`simfc.field.launch`: GUIDED, arm, MAV_CMD_NAV_TAKEOFF; or OFFBOARD after streaming set-
+points, arm, climb by set-points); fly. Positions without a valid fix (latitude and longitude
+0, or GPS_RAW_INT without a 3-D fix) advance the clock only: they are neither flown on nor
+logged. Every UAV greets every other with a BEACON each second until the mission starts; the
+root starts its trajectory once every UAV has reported itself airborne (or after
+``start_timeout_s``) and the mission flag spreads with every message. The mission lasts
+``duration_s`` of vehicle time, then (or on SIGINT/SIGTERM) the agent lands (LAND) or, as
+asked, hands over in LOITER or just stops commanding. Failsafes: a follower whose leader has
+been silent for ``sensing.leader_timeout_s`` holds its position (velocity setpoints toward the
+point where the silence was noticed; ``HOLD`` in its status, ``leader_silent`` in its log)
+until the leader is heard again, and lands when :func:`simfc.field.failsafe.orphan_action`
+says so (``--orphan-timeout``, no successor); ``--duration`` bounds every agent, also one that
+never hears the mission start (from its flocking start plus ``--start-timeout``); if the
+vehicle link is lost, the agent stops and exits with status 3.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import os
 import signal
 import time
 from collections import Counter, deque
@@ -39,10 +47,15 @@ import numpy as np
 
 from simfc import scenario as scenario_mod
 from simfc.controllers.simfc import predict_leader
+from simfc.errors import InputError
+from simfc.field import autopilot as autopilots
+from simfc.field import launch
 from simfc.field import vehicle as v
 from simfc.field.core import AgentCore, Outgoing, Received
+from simfc.field.failsafe import ORPHAN_TIMEOUT_S, OrphanPolicy, orphan_action
 from simfc.field.flightlog import FlightLogWriter, write_status
 from simfc.field.frames import Reference, geodetic_to_enu, ned_to_enu
+from simfc.field.limits import LimitCheck
 from simfc.field.radio import (
     Address,
     Datagram,
@@ -58,6 +71,7 @@ from simfc.rng import stream
 from simfc.scenario import Scenario
 
 EXIT_OK = 0
+EXIT_INPUT = 2
 EXIT_LINK_LOST = 3
 EXIT_SETUP_FAILED = 4
 MSG_GPI, MSG_LPN = 33, 32
@@ -87,6 +101,9 @@ class AgentConfig:
     on_stop: str = "land"
     rss: str = "auto"
     max_age_s: float = 2.0
+    autopilot: str = "auto"  # auto (from the heartbeat), ardupilot or px4
+    orphan_timeout_s: float = ORPHAN_TIMEOUT_S
+    set_vehicle_limits: bool = False
 
 
 class ClockRate:
@@ -137,7 +154,15 @@ class Agent:
         self.pos = np.zeros(3)
         self.vel = np.zeros(3)
         self.lpn: tuple[float, np.ndarray] | None = None
-        self.fix = asyncio.Event()
+        self.fix = asyncio.Event()  # a position with a valid fix arrived
+        self.telemetry = asyncio.Event()  # any GLOBAL_POSITION_INT arrived
+        self.prefix_positions = 0  # GLOBAL_POSITION_INT without a valid fix (not used)
+        self.setup_cmd: np.ndarray | None = None  # PX4 set-points before flocking (ENU m/s)
+        self.climbing = False  # PX4 take-off: setup_cmd climbs toward the layer's altitude
+        self.hold_since: float | None = None
+        self.limit_checks: list[LimitCheck] = []
+        self.limits_saved: dict[str, float] = {}
+        self.orphan = OrphanPolicy(cfg.orphan_timeout_s, start_timeout_s=cfg.start_timeout_s)
         self.next_tick = -math.inf
         self.cmd = np.zeros(3)
         self.hold: np.ndarray | None = None
@@ -190,6 +215,7 @@ class Agent:
             "status_broadcasts": int(proto.status_sent.sum()) if proto else 0,
             "leader_state_changes": int(proto.changes.sum()) if proto else 0,
             "setpoints": self.setpoints,
+            "prefix_positions": self.prefix_positions,
             "ping": ping,
             "exit": self.exit_code,
         }
@@ -210,12 +236,15 @@ class Agent:
         )
         return {
             "id": self.uav_id,
+            "pid": os.getpid(),
+            "wall": time.time(),
+            "autopilot": link.flavour.name if link and link.autopilot else None,
             "role": "root"
             if self.core.is_root
             else ("leader" if self.core.children else "follower"),
             "phase": self.phase.name,
             "reason": self.reason,
-            "mode": v.mode_name(link.mode) if link and link.mode >= 0 else "-",
+            "mode": link.mode_name() if link else "-",
             "armed": bool(link and link.armed),
             "link": "lost"
             if link and link.lost.done()
@@ -317,25 +346,44 @@ class Agent:
     def _on_lpn(self, m: Any) -> None:
         self.lpn = (m.time_boot_ms / 1000.0, ned_to_enu(np.array([m.vx, m.vy, m.vz])))
 
+    def has_fix(self, m: Any) -> bool:
+        """A GLOBAL_POSITION_INT is a position only with a fix: not at latitude and longitude 0
+        (what ArduPilot sends before its EKF has an origin), and with a 3-D fix in the last
+        GPS_RAW_INT if the vehicle sends those."""
+        fix_type = self.link.fix_type if self.link is not None else -1
+        return not (m.lat == 0 and m.lon == 0) and (fix_type < 0 or fix_type >= 3)
+
     def _on_gpi(self, m: Any) -> None:
         t = m.time_boot_ms / 1000.0
         if not math.isnan(self.t) and t < self.t - 1.0 and self.link is not None:
             self.link.lose("the vehicle clock went backwards (autopilot rebooted?)")
+            return
+        self.t, self.mono_at_t = t, time.monotonic()
+        self.clock.add(self.mono_at_t, t)
+        self.rel_alt = m.relative_alt / 1000.0
+        self.telemetry.set()
+        if not self.has_fix(m):
+            self.prefix_positions += 1  # the clock only: no position, no sample, no period
+            if self.fix.is_set() and self.prefix_positions == 1:
+                self.event("fix_lost", "positions without a fix are not flown on")
             return
         self.pos = geodetic_to_enu(self.cfg.ref, m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0)
         if self.lpn is not None and abs(self.lpn[0] - t) <= self.T0:
             self.vel = self.lpn[1]
         else:
             self.vel = ned_to_enu(np.array([m.vx, m.vy, m.vz]) / 100.0)
-        self.rel_alt = m.relative_alt / 1000.0
-        self.t, self.mono_at_t = t, time.monotonic()
-        self.clock.add(self.mono_at_t, t)
         self.fix.set()
         if t + 1e-6 >= self.next_tick:
             self.next_tick = max(self.next_tick + self.T0, t + 0.5 * self.T0)
             self._tick(t)
         elif self.phase in (Phase.FLOCKING, Phase.HOLD) and self.link is not None:
             c = self.cmd  # keep the setpoint stream at >= 10 Hz between control periods
+            self.link.send_velocity((float(c[0]), float(c[1]), float(c[2])))
+            self.setpoints += 1
+        if self.phase == Phase.SETUP and self.setup_cmd is not None and self.link is not None:
+            if self.climbing:  # PX4 take-off: the altitude hold's climb, in OFFBOARD
+                self.setup_cmd[2] = self.core.vertical(float(self.pos[2]))
+            c = self.setup_cmd
             self.link.send_velocity((float(c[0]), float(c[1]), float(c[2])))
             self.setpoints += 1
 
@@ -362,11 +410,8 @@ class Agent:
             if self.link is not None:
                 self.link.send_velocity((float(cmd[0]), float(cmd[1]), float(cmd[2])))
                 self.setpoints += 1
-            if (
-                self.cfg.duration_s is not None
-                and self.t_mission is not None
-                and t - self.t_mission >= self.cfg.duration_s
-            ):
+            end = self.mission_end()
+            if end is not None and t >= end and not self.done.is_set():
                 self.reason = "mission time over"
                 self.done.set()
         speed = float(np.hypot(self.vel[0], self.vel[1]))
@@ -388,11 +433,23 @@ class Agent:
                 "vy": float(self.vel[1]),
                 "vz": float(self.vel[2]),
                 "phase": self.phase.name,
-                "mode": v.mode_name(self.link.mode) if self.link else "-",
+                "mode": self.link.mode_name() if self.link else "-",
                 "leader_age": self.leader_age,
             }
         )
         self._write_status()
+
+    def mission_end(self) -> float | None:
+        """Vehicle time at which this agent ends its flight: ``--duration`` after the mission
+        start, or, if it never heard the mission start, after its own flocking start plus
+        ``--start-timeout`` (so that every agent is bounded)."""
+        if self.cfg.duration_s is None:
+            return None
+        if self.t_mission is not None:
+            return self.t_mission + self.cfg.duration_s
+        if self.t_flocking is not None:
+            return self.t_flocking + self.cfg.start_timeout_s + self.cfg.duration_s
+        return None
 
     def _leader_info(self, t: float, obs: Any) -> None:
         if self.core.is_root or not self.core.heard_leader:
@@ -405,8 +462,20 @@ class Agent:
     def _failsafe(self, t: float, leader_known: bool) -> None:
         if self.core.is_root:
             return
+        if self.phase == Phase.HOLD and self.hold_since is not None and not leader_known:
+            heard = self.core.heard_leader
+            if orphan_action(t - self.hold_since, heard, False, self.orphan) == "land":
+                who = self.h.ids[self.core.leader]
+                self.reason = (
+                    f"leader {who} {'silent' if heard else 'never heard'} "
+                    f"for {t - self.hold_since:.0f} s, no successor"
+                )
+                self.event("orphan_land", f"{self.reason}: landing")
+                self.done.set()
+                return
         if not leader_known and self.phase == Phase.FLOCKING:
             self.phase, self.hold = Phase.HOLD, self.pos.copy()
+            self.hold_since = t
             if self.core.heard_leader:
                 self.reason = f"leader {self.h.ids[self.core.leader]} silent"
                 age = self.leader_age if self.leader_age is not None else math.inf
@@ -417,6 +486,7 @@ class Agent:
             if self.reason.endswith("silent"):
                 self.event("leader_back", f"leader {self.h.ids[self.core.leader]} heard again")
             self.phase, self.hold, self.reason = Phase.FLOCKING, None, "flocking"
+            self.hold_since = None
 
     def _mission_gate(self, t: float) -> None:
         if not self.core.is_root or self.t_mission is not None or self.t_flocking is None:
@@ -499,6 +569,11 @@ class Agent:
                 self.exit_code = EXIT_SETUP_FAILED
                 self.reason = f"set-up failed: {exc}"
                 self.event("setup_failed", str(exc))
+            except InputError as exc:
+                self.exit_code = EXIT_INPUT
+                self.reason = f"refused: {exc}"
+                self.event("refused", str(exc))
+                raise
             return self.exit_code
         finally:
             for sig in (signal.SIGINT, signal.SIGTERM):
@@ -514,12 +589,30 @@ class Agent:
             if self.link is not None:
                 await self.link.close()
 
+    def _autopilot_check(self) -> None:
+        """``--autopilot`` against the heartbeat's autopilot field."""
+        link = self.link
+        assert link is not None
+        if self.cfg.autopilot == "auto":
+            return
+        want = autopilots.get(self.cfg.autopilot)
+        if link.heartbeat_autopilot != want.mav_autopilot:
+            seen = autopilots.detect(link.heartbeat_autopilot).name
+            raise InputError(
+                "--autopilot",
+                f"{self.cfg.autopilot} asked, but the vehicle's heartbeat says {seen} "
+                f"(autopilot {link.heartbeat_autopilot})",
+            )
+
     async def _fly(self) -> int:
         cfg, link = self.cfg, self.link
         assert link is not None
         await link.wait_heartbeat(cfg.connect_timeout_s)
+        self._autopilot_check()
         self.event(
-            "link_up", f"{cfg.mavlink}, system {link.target_system}, mode {v.mode_name(link.mode)}"
+            "link_up",
+            f"{cfg.mavlink}, {link.flavour.name} (autopilot {link.heartbeat_autopilot}), "
+            f"system {link.target_system}, mode {link.mode_name()}",
         )
         link.on("GLOBAL_POSITION_INT", self._on_gpi)
         link.on("LOCAL_POSITION_NED", self._on_lpn)
@@ -528,15 +621,17 @@ class Agent:
         for _ in range(5):
             await link.request_interval(MSG_GPI, interval)
             await link.request_interval(MSG_LPN, interval)
-            task: asyncio.Future[Any] = asyncio.ensure_future(self.fix.wait())
+            task: asyncio.Future[Any] = asyncio.ensure_future(self.telemetry.wait())
             try:
                 await asyncio.wait([task, link.lost], timeout=2.0)
             finally:
                 task.cancel()
-            if self.fix.is_set() or link.lost.done():
+            if self.telemetry.is_set() or link.lost.done():
                 break
-        if not self.fix.is_set():
+        if not self.telemetry.is_set():
             raise v.SetupError("the vehicle sends no GLOBAL_POSITION_INT")
+        self.reason = "reading the vehicle's limits"
+        await launch.check_limits(self)
         setup = asyncio.ensure_future(self._setup())
         stop = asyncio.ensure_future(self.stop.wait())
         try:
@@ -551,30 +646,22 @@ class Agent:
         setup.result()  # raises SetupError / LinkLostError
         self.t_flocking = self.t
         self.phase, self.reason = Phase.FLOCKING, "flocking"
+        self.setup_cmd, self.climbing = None, False
         self.core.start_protocol(self.t, float(np.hypot(self.vel[0], self.vel[1])))
         self.event("flocking", f"at {self.pos[2]:.1f} m")
         await self._wait_any(self.stop, self.done)
         return await self._finish(airborne=True)
 
     async def _setup(self) -> None:
+        """Wait for a fix, then take off the autopilot's way (:func:`launch.launch`)."""
         link = self.link
         assert link is not None
-        self.reason = "GUIDED"
-        await link.set_mode(v.GUIDED)
-        self.event("mode", "GUIDED")
-        self.reason = "arming"
-        attempts = await link.arm(
-            self.cfg.arm_timeout_s, log=lambda s: self.event("arming_refused", s)
-        )
-        self.event("armed", f"after {attempts} attempt(s)")
-        alt = self.core.z_ref
-        self.reason = f"taking off to {alt:.1f} m"
-        await link.takeoff(alt)
-        self.event("takeoff", f"to {alt:.1f} m")
-        while self.rel_alt < alt - 0.5:
-            if not link.armed:
-                raise v.SetupError("the vehicle disarmed during take-off")
-            await link.next_heartbeat(5.0)
+        self.reason = "waiting for a position fix"
+        for _ in range(int(self.cfg.arm_timeout_s) + 1):  # bounded: 1 s per round
+            if self.fix.is_set():
+                break
+            await link.next_heartbeat(1.0)
+        await launch.launch(self)
 
     async def _finish(self, airborne: bool) -> int:
         """Land (or hand over) and wait for the vehicle to disarm."""
@@ -582,19 +669,23 @@ class Agent:
         assert link is not None
         self.phase = Phase.LANDING
         self.ping_final = self._ping_summary()  # PingAll runs during the mission only
-        if not airborne or self.cfg.on_stop == "none":
+        orphan = self.reason.endswith("no successor")
+        if not airborne or (self.cfg.on_stop == "none" and not orphan):
             self.event("stopped", self.reason)
+            await launch.restore_limits(self)
             return EXIT_OK
-        if self.cfg.on_stop == "loiter":
-            await link.set_mode(v.LOITER)
-            self.event("loiter", f"{self.reason}: control handed over in LOITER")
+        if self.cfg.on_stop == "loiter" and not orphan:
+            hold = link.flavour.hold
+            await link.set_mode(hold)
+            self.event("loiter", f"{self.reason}: control handed over in {link.mode_name(hold)}")
             return EXIT_OK
         self.event("landing", self.reason)
-        await link.set_mode(v.LAND)
+        await link.land()
         deadline = time.monotonic() + self.cfg.land_timeout_s
         while link.armed and time.monotonic() < deadline:
             await link.next_heartbeat(2.0)
         self.event("landed" if not link.armed else "land_timeout", f"at {self.pos[2]:.1f} m")
+        await launch.restore_limits(self)
         return EXIT_OK
 
 

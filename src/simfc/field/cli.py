@@ -74,22 +74,61 @@ def add_field_commands(subparsers: Any) -> None:
         help="root: vehicle s to wait for the swarm",
     )
     a.add_argument("--on-stop", choices=("land", "loiter", "none"), default="land")
+    a.add_argument(
+        "--autopilot",
+        choices=("auto", "ardupilot", "px4"),
+        default="auto",
+        help="the vehicle's autopilot (default: from its heartbeat)",
+    )
+    a.add_argument(
+        "--orphan-timeout",
+        type=positive_number,
+        default=30.0,
+        help="vehicle s a follower holds without leader or successor before it lands",
+    )
+    a.add_argument(
+        "--set-vehicle-limits",
+        action="store_true",
+        help="raise the autopilot's speed caps to the scenario's needs for the flight",
+    )
     a.add_argument("--rss", default="auto", help="auto | model | iw:IFACE (RSS source)")
     a.add_argument(
         "--max-age", type=positive_number, default=2.0, help="s: older radio messages are stale"
     )
     _common(a)
 
-    s = subparsers.add_parser("vehicle-sim", help="a simulated ArduPilot Copter speaking MAVLink 2")
+    s = subparsers.add_parser(
+        "vehicle-sim", help="a simulated ArduPilot Copter or PX4 multicopter speaking MAVLink 2"
+    )
     s.add_argument("--scenario", default="prototype", help="scenario (for home, dynamics, wind)")
     s.add_argument("--id", required=True, dest="uav_id", help="the UAV it is")
     s.add_argument("--host", default="127.0.0.1")
-    s.add_argument("--port", type=int, required=True, help="TCP port to listen on (tcpin)")
+    s.add_argument(
+        "--port",
+        type=int,
+        required=True,
+        help="ArduPilot: TCP port to listen on; PX4: UDP port to send to (14540 + i)",
+    )
+    s.add_argument(
+        "--listen-port", type=int, help="PX4: UDP port to listen on (default: --port + 40)"
+    )
+    s.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
+    s.add_argument(
+        "--param",
+        dest="params",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a limit parameter (WPNAV_SPEED=500, MPC_XY_VEL_MAX=8, ...)",
+    )
     s.add_argument(
         "--speed", type=positive_number, default=1.0, help="vehicle seconds per wall second"
     )
     s.add_argument(
-        "--ekf-settle", type=float, default=20.0, help="vehicle s before arming is accepted"
+        "--ekf-settle",
+        type=float,
+        default=None,
+        help="vehicle s before arming is accepted (default 20 ArduPilot, 3 PX4)",
     )
     s.add_argument("--dt", type=positive_number, default=0.05, help="physics step (vehicle s)")
     _common(s)
@@ -99,7 +138,19 @@ def add_field_commands(subparsers: Any) -> None:
     up = wsub.add_parser("up", help="one agent (and vehicle) per UAV, a live table, a flight log")
     up.add_argument("scenario", help="a built-in scenario name or a TOML file")
     up.add_argument("--vehicles", choices=("sim", "external"), default="sim")
-    up.add_argument("--mavlink-base", default="tcp:127.0.0.1:5760", help="UAV i at port + 10 i")
+    up.add_argument(
+        "--mavlink-base", default="tcp:127.0.0.1:5760", help="ArduPilot UAV i at port + 10 i"
+    )
+    up.add_argument(
+        "--px4-base",
+        default="udpin:127.0.0.1:14540",
+        help="PX4 UAV i at udpin port + i (its vehicle listens on port + 40 + i)",
+    )
+    up.add_argument(
+        "--autopilot",
+        default="ardupilot",
+        help="ardupilot, px4, or one per UAV in scenario order (ardupilot,ardupilot,px4,px4)",
+    )
     up.add_argument("--radio", default=None, help="a multicast udp:// URL for every agent")
     up.add_argument(
         "--radio-base", default="127.0.0.1:14650", help="unicast HOST:PORT, UAV i at port + i"
@@ -111,7 +162,7 @@ def add_field_commands(subparsers: Any) -> None:
         help="mission length (s of vehicle time; default: the scenario's duration)",
     )
     up.add_argument("--speed", type=positive_number, default=1.0, help="vehicle-sim speed-up")
-    up.add_argument("--ekf-settle", type=float, default=20.0, help="vehicle-sim: s before arming")
+    up.add_argument("--ekf-settle", type=float, default=None, help="vehicle-sim: s before arming")
     up.add_argument(
         "--key-file", type=Path, help="swarm key (default: a fresh one in the run folder)"
     )
@@ -131,9 +182,12 @@ def add_field_commands(subparsers: Any) -> None:
     down = wsub.add_parser("down", help="land and stop the swarm of a run folder")
     down.add_argument("run_dir", type=Path, nargs="?", default=None)
     down.add_argument("--timeout", type=positive_number, default=90.0)
-    homes = wsub.add_parser("homes", help="where each ArduPilot SITL instance must start")
+    homes = wsub.add_parser("homes", help="where each SITL instance must start")
     homes.add_argument("scenario")
+    homes.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
     _common(homes)
+    status = wsub.add_parser("status", help="the agents' status of a run folder, dead ones too")
+    status.add_argument("run_dir", type=Path, nargs="?", default=None)
 
     m = subparsers.add_parser("metrics", help="metrics.json from a field flight log")
     m.add_argument("flight_log", type=Path, help="flight.parquet, a run folder, or an agent log")
@@ -190,6 +244,9 @@ def cmd_agent(args: argparse.Namespace) -> int:
         on_stop=args.on_stop,
         rss=args.rss,
         max_age_s=args.max_age,
+        autopilot=args.autopilot,
+        orphan_timeout_s=args.orphan_timeout,
+        set_vehicle_limits=args.set_vehicle_limits,
     )
     if args.status is not None:
         args.status.parent.mkdir(parents=True, exist_ok=True)
@@ -199,18 +256,32 @@ def cmd_agent(args: argparse.Namespace) -> int:
 def cmd_vehicle_sim(args: argparse.Namespace) -> int:
     import signal
 
-    from simfc.field.vehicle_sim import VehicleServer, VehicleSim
+    from simfc.field import autopilot
+    from simfc.field.vehicle_server import UdpVehicleServer, VehicleServer
+    from simfc.field.vehicle_sim import VehicleSim, parse_params
+    from simfc.field.vehicle_sim_px4 import PX4Sim
     from simfc.simulation import build_world
 
     sc = _scenario(args.scenario, args.overrides)
     index = build_world(sc).hierarchy.index(args.uav_id)
     ref = Reference.parse(args.ref)
-    if not 0 < args.port < 65536:
-        raise InputError("--port", f"not a TCP port: {args.port}")
-    sim = VehicleSim(sc, index, ref, speed=args.speed, ekf_settle_s=args.ekf_settle, dt_s=args.dt)
+    px4 = args.autopilot == "px4"
+    listen = args.listen_port if args.listen_port is not None else args.port + 40
+    for flag, port in (("--port", args.port), ("--listen-port", listen)):
+        if not 0 < port < 65536:
+            raise InputError(flag, f"not a port: {port}")
+    params = parse_params(args.params, autopilot.get(args.autopilot))
+    kind = PX4Sim if px4 else VehicleSim
+    sim = kind(
+        sc, index, ref, speed=args.speed, ekf_settle_s=args.ekf_settle, dt_s=args.dt, params=params
+    )
 
     async def main() -> None:
-        server = VehicleServer(sim, args.host, args.port)
+        server: VehicleServer | UdpVehicleServer = (
+            UdpVehicleServer(sim, args.host, args.port, listen)
+            if px4
+            else VehicleServer(sim, args.host, args.port)
+        )
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(sig, server.stopped.set)
@@ -236,20 +307,39 @@ def cmd_vehicle_sim(args: argparse.Namespace) -> int:
 def cmd_swarm(args: argparse.Namespace) -> int:
     from simfc.field import swarm_up
     from simfc.scenario import root_duration_s
+    from simfc.simulation import build_world
 
     if args.swarm_command == "down":
         run_dir = args.run_dir or _latest_run()
         return swarm_up.down(run_dir, args.timeout)
+    if args.swarm_command == "status":
+        from rich.console import Console
+
+        run_dir = args.run_dir or _latest_run()
+        if not (run_dir / "status").is_dir():
+            raise InputError("run_dir", f"{run_dir} is not a swarm run folder (no status/)")
+        Console().print(swarm_up.folder_table(run_dir))
+        return 0
     sc = _scenario(args.scenario, args.overrides)
     ref = Reference.parse(args.ref)
     if args.swarm_command == "homes":
         for uid, k, home in swarm_up.sitl_homes(sc, ref):
-            print(
-                f"{uid}: sim_vehicle.py -v ArduCopter -I {k} --sysid {k + 1} "
-                f"--custom-location={home},0"
-            )
+            if args.autopilot == "px4":
+                print(
+                    f"{uid}: PX4_HOME_LAT={home.lat_deg:.7f} PX4_HOME_LON={home.lon_deg:.7f} "
+                    f"PX4_HOME_ALT={home.alt_m:.2f} PX4_SIM_MODEL=sihsim_quadx "
+                    f"build/px4_sitl_default/bin/px4 -i {k}"
+                    f"   # MAV_SYS_ID {k + 1}; offboard link udpin:127.0.0.1:{14540 + k}"
+                )
+            else:
+                print(
+                    f"{uid}: sim_vehicle.py -v ArduCopter -I {k} --sysid {k + 1} "
+                    f"--custom-location={home},0"
+                )
         return 0
     host, port = swarm_up.parse_mavlink_base(args.mavlink_base)
+    px4_host, px4_port = swarm_up.parse_px4_base(args.px4_base)
+    autopilots = swarm_up.parse_autopilots(args.autopilot, len(build_world(sc).hierarchy.ids))
     r_host, _, r_port = args.radio_base.rpartition(":")
     if not r_host or not r_port.isdigit():
         raise InputError("--radio-base", f"expected HOST:PORT, got {args.radio_base!r}")
@@ -269,6 +359,9 @@ def cmd_swarm(args: argparse.Namespace) -> int:
         vehicles=args.vehicles,
         mavlink_host=host,
         mavlink_port=port,
+        autopilots=autopilots,
+        px4_host=px4_host,
+        px4_port=px4_port,
         out=args.out or Path("runs") / f"field-{sc.scenario.name}",
         ref=ref,
         radio=args.radio,

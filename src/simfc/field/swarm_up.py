@@ -10,13 +10,17 @@
     DIR/proc/*.log       each process's own output
     DIR/flight.parquet   the merged flight (at the end), DIR/events.jsonl, DIR/metrics.json
 
-then starts, with ``--vehicles sim``, one ``simfc vehicle-sim`` per UAV on port ``base + 10 i``
-of ``--mavlink-base`` (the port layout of ArduPilot SITL instances started with ``-I i``), or
-with ``--vehicles external`` connects to the vehicles already listening there; then one
-``simfc agent`` per UAV. It shows a live table of the agents' status files until every agent
+then starts, with ``--vehicles sim``, one ``simfc vehicle-sim`` per UAV, or with ``--vehicles
+external`` connects to the vehicles already there; then one ``simfc agent`` per UAV. An
+ArduPilot UAV i is at TCP port ``base + 10 i`` of ``--mavlink-base`` (ArduPilot SITL ``-I i``);
+a PX4 UAV i sends to UDP ``base + i`` of ``--px4-base`` (PX4 SITL ``px4 -i i``: 14540 + i) and
+listens on ``base + 40 + i`` (14580 + i). ``--autopilot`` is one family for all or one per
+UAV (a mixed swarm). It shows a live table of the agents' status files until every agent
 has finished (the mission's ``--duration``, then landing), or until Ctrl-C, SIGTERM,
 ``swarm down`` or ``--timeout`` (wall seconds) stops them: each agent gets SIGINT and lands;
-one that is still running after ``LAND_GRACE_S`` is killed. The vehicles stop last.
+one that is still running after ``LAND_GRACE_S`` is killed. The vehicles stop last. An agent
+that dies without finishing (killed, crashed) has its status file rewritten as ``DEAD`` with
+its exit status, so the table and ``simfc swarm status`` never show a dead agent as flying.
 """
 
 from __future__ import annotations
@@ -34,7 +38,13 @@ from typing import Any, Literal
 
 from simfc import scenario as scenario_mod
 from simfc.errors import InputError
-from simfc.field.flightlog import flight_metrics, read_run, read_status, write_flight
+from simfc.field.flightlog import (
+    flight_metrics,
+    read_run,
+    read_status,
+    write_flight,
+    write_status,
+)
 from simfc.field.frames import Reference
 from simfc.field.wire import new_key_hex
 from simfc.scenario import Scenario
@@ -42,6 +52,7 @@ from simfc.simulation import build_world
 
 LAND_GRACE_S = 60.0
 PORT_STEP = 10
+PX4_LISTEN_OFFSET = 40  # PX4 SITL: sends to 14540 + i, listens on 14580 + i
 PID_FILE = "swarm.pid"
 
 
@@ -55,12 +66,15 @@ class SwarmConfig:
     mavlink_port: int
     out: Path
     ref: Reference
+    autopilots: tuple[str, ...] = ()  # per UAV, scenario order; () = all ArduPilot
+    px4_host: str = "127.0.0.1"
+    px4_port: int = 14540
     radio: str | None = None  # a multicast URL for every agent; None: unicast on radio_base
     radio_host: str = "127.0.0.1"
     radio_port: int = 14650
     duration_s: float | None = None
     speed: float = 1.0
-    ekf_settle_s: float = 20.0
+    ekf_settle_s: float | None = None
     key_file: Path | None = None
     timeout_s: float | None = None
     live: bool = True
@@ -78,6 +92,36 @@ def parse_mavlink_base(text: str) -> tuple[str, int]:
     if kind != "tcp" or not host or not port.isdigit():
         raise InputError("--mavlink-base", f"expected tcp:HOST:PORT, got {text!r}")
     return host, int(port)
+
+
+def parse_px4_base(text: str) -> tuple[str, int]:
+    """``udpin:HOST:PORT`` -> ``(HOST, PORT)``.
+
+    Raises:
+        InputError: anything else.
+    """
+    kind, _, rest = text.partition(":")
+    host, _, port = rest.rpartition(":")
+    if kind != "udpin" or not host or not port.isdigit():
+        raise InputError("--px4-base", f"expected udpin:HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def parse_autopilots(text: str, n: int) -> tuple[str, ...]:
+    """``ardupilot``, ``px4``, or ``n`` comma-separated names -> one name per UAV.
+
+    Raises:
+        InputError: an unknown name or the wrong count.
+    """
+    names = [x.strip() for x in text.split(",")]
+    bad = [x for x in names if x not in ("ardupilot", "px4")]
+    if bad:
+        raise InputError("--autopilot", f"expected ardupilot or px4, got {bad[0]!r}")
+    if len(names) == 1:
+        return tuple(names * n)
+    if len(names) != n:
+        raise InputError("--autopilot", f"{len(names)} names for {n} UAVs (give 1 or {n})")
+    return tuple(names)
 
 
 @dataclass
@@ -195,6 +239,7 @@ async def start(swarm: Swarm, paths: dict[str, Path]) -> None:
     ref = str(cfg.ref)
     for k, uid in enumerate(swarm.ids):
         if cfg.vehicles == "sim":
+            settle = [] if cfg.ekf_settle_s is None else ["--ekf-settle", f"{cfg.ekf_settle_s:g}"]
             await _spawn(
                 swarm,
                 f"{uid}.vehicle",
@@ -204,10 +249,9 @@ async def start(swarm: Swarm, paths: dict[str, Path]) -> None:
                     "vehicle-sim",
                     "--scenario", str(paths["scenario"]),
                     "--id", uid,
-                    "--host", cfg.mavlink_host,
-                    "--port", str(cfg.mavlink_port + PORT_STEP * k),
+                    *_vehicle_ports(cfg, k),
                     "--speed", f"{cfg.speed:g}",
-                    "--ekf-settle", f"{cfg.ekf_settle_s:g}",
+                    *settle,
                     f"--ref={ref}",
                 ],
             )  # fmt: skip
@@ -217,7 +261,8 @@ async def start(swarm: Swarm, paths: dict[str, Path]) -> None:
             "agent",
             "--scenario", str(paths["scenario"]),
             "--id", uid,
-            "--mavlink", f"tcp:{cfg.mavlink_host}:{cfg.mavlink_port + PORT_STEP * k}",
+            "--mavlink", agent_endpoint(cfg, k),
+            "--autopilot", _autopilot(cfg, k),
             "--radio", radio,
             "--key-file", str(paths["key"]),
             f"--ref={ref}",
@@ -234,30 +279,102 @@ async def start(swarm: Swarm, paths: dict[str, Path]) -> None:
     _write_pidfile(swarm)
 
 
+def _autopilot(cfg: SwarmConfig, k: int) -> str:
+    return cfg.autopilots[k] if cfg.autopilots else "ardupilot"
+
+
+def agent_endpoint(cfg: SwarmConfig, k: int) -> str:
+    """Agent ``k``'s MAVLink endpoint: ArduPilot ``tcp:`` base + 10 k, PX4 ``udpin:`` base + k."""
+    if _autopilot(cfg, k) == "px4":
+        return f"udpin:{cfg.px4_host}:{cfg.px4_port + k}"
+    return f"tcp:{cfg.mavlink_host}:{cfg.mavlink_port + PORT_STEP * k}"
+
+
+def _vehicle_ports(cfg: SwarmConfig, k: int) -> list[str]:
+    if _autopilot(cfg, k) == "px4":
+        send = cfg.px4_port + k
+        return ["--autopilot", "px4", "--host", cfg.px4_host, "--port", str(send),
+                "--listen-port", str(send + PX4_LISTEN_OFFSET)]  # fmt: skip
+    return ["--host", cfg.mavlink_host, "--port", str(cfg.mavlink_port + PORT_STEP * k)]
+
+
+def mark_dead(path: Path, returncode: int) -> None:
+    """Rewrite a dead agent's status (it stopped without finishing): ``DEAD``, its exit
+    status, nothing it said about the vehicle (which nobody commands any more)."""
+    st = read_status(path) or {}
+    if st.get("finished"):
+        return
+    how = f"killed by signal {-returncode}" if returncode < 0 else f"exited {returncode}"
+    last = f"{st.get('phase', '-')}, {st.get('mode', '-')}"
+    st.update(
+        phase="DEAD",
+        reason=f"agent {how} (last seen {last}); the vehicle is not commanded",
+        mode="?",
+        armed=None,
+        link="-",
+        heartbeat_age_s=None,
+        finished=True,
+        dead=True,
+        exit=returncode,
+    )
+    write_status(path, st)
+
+
+def _pid_alive(pid: Any) -> bool:
+    if not isinstance(pid, int):
+        return False
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return not stat.split(") ")[1].startswith("Z") and _is_simfc(pid)
+
+
+def folder_table(run_dir: Path) -> Any:
+    """``simfc swarm status``: the status files of a run folder; an agent whose process is gone
+    without finishing is shown DEAD even if no orchestrator marked it."""
+    rows = []
+    for path in sorted((run_dir / "status").glob("*.json")):
+        st = read_status(path) or {}
+        if not st.get("finished") and not _pid_alive(st.get("pid")):
+            gone = f"agent process {st.get('pid')} is gone (last: {st.get('reason')})"
+            st = {**st, "phase": "DEAD", "armed": None, "mode": "?", "link": "-", "reason": gone}
+        rows.append((path.stem, st, st.get("exit") if st.get("dead") else None))
+    return _table(f"swarm status ({run_dir})", rows)
+
+
 def status_table(swarm: Swarm) -> Any:
     """The live table: one row per UAV from its agent's status file."""
+    rows = [
+        (c.uav_id, read_status(swarm.cfg.out / "status" / f"{c.uav_id}.json") or {}, c.returncode)
+        for c in swarm.agents()
+    ]
+    return _table(f"swarm {swarm.cfg.scenario.scenario.name} ({swarm.cfg.out})", rows)
+
+
+def _table(title: str, rows: list[tuple[str, dict[str, Any], int | None]]) -> Any:
     from rich.table import Table
 
-    t = Table(title=f"swarm {swarm.cfg.scenario.scenario.name} ({swarm.cfg.out})")
+    t = Table(title=title)
     for col in ("UAV", "role", "phase", "mode", "armed", "link", "t (s)", "mission (s)",
                 "leader", "leader age (s)", "d leader (m)", "rx ok/drop", "note"):  # fmt: skip
         t.add_column(col)
-    for c in swarm.agents():
-        st = read_status(swarm.cfg.out / "status" / f"{c.uav_id}.json") or {}
+    for uav_id, st, returncode in rows:
 
         def num(key: str, fmt: str = "{:.1f}", st: dict[str, Any] = st) -> str:
             val = st.get(key)
             return "-" if val is None else fmt.format(val)
 
         note = st.get("reason", "")
-        if c.returncode is not None:
-            note = f"exited {c.returncode}" + (f" ({note})" if note else "")
+        if returncode is not None:
+            note = f"exited {returncode}" + (f" ({note})" if note else "")
+        armed = st.get("armed")
         t.add_row(
-            c.uav_id,
+            uav_id,
             str(st.get("role", "")),
             str(st.get("phase", "-")),
             str(st.get("mode", "-")),
-            "yes" if st.get("armed") else "no",
+            "?" if armed is None and st.get("phase") == "DEAD" else ("yes" if armed else "no"),
             str(st.get("link", "-")),
             num("t"),
             num("mission_t"),
@@ -279,6 +396,8 @@ async def _watch(swarm: Swarm, live: Any) -> None:
         for c in swarm.children:
             if c.returncode is None and c.proc.returncode is not None:
                 c.returncode = c.proc.returncode
+                if c.role == "agent":
+                    mark_dead(cfg.out / "status" / f"{c.uav_id}.json", c.returncode)
         agents = swarm.agents()
         if all(c.returncode is not None for c in agents):
             return

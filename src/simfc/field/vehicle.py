@@ -306,9 +306,9 @@ class VehicleLink:
             self.local_seen = True
         elif kind == "PARAM_VALUE":
             name = m.param_id if isinstance(m.param_id, str) else bytes(m.param_id).decode()
-            for fut in self._param_waiters.pop(name.rstrip("\x00"), []):
-                if not fut.done():
-                    fut.set_result(float(m.param_value))
+            for waiter in self._param_waiters.pop(name.rstrip("\x00"), []):
+                if not waiter.done():
+                    waiter.set_result(float(m.param_value))
         elif kind == "STATUSTEXT":
             text = m.text if isinstance(m.text, str) else bytes(m.text).decode(errors="replace")
             self.statustext.append(text.rstrip("\x00"))

@@ -289,7 +289,7 @@ class VehicleSim:
                 mu.MAV_TYPE_QUADROTOR, self.autopilot.mav_autopilot, base, self.mode, status
             )
         elif msg_id == MSG_GLOBAL_POSITION_INT:
-            lat, lon, alt = enu_to_geodetic(self.home, p)
+            lat, lon, alt = (float(x) for x in enu_to_geodetic(self.home, p))
             ned = ned_to_enu(vel)
             hdg = math.degrees(math.atan2(vel[0], vel[1])) % 360.0
             if not self.has_fix:  # no position estimate yet: latitude and longitude 0
@@ -306,7 +306,9 @@ class VehicleSim:
             )
         elif msg_id == MSG_GPS_RAW_INT:
             fix = self.has_fix
-            lat, lon, alt = enu_to_geodetic(self.home, p) if fix else (0.0, 0.0, 0.0)
+            lat, lon, alt = (float(x) for x in enu_to_geodetic(self.home, p))
+            if not fix:
+                lat = lon = alt = 0.0
             self.mav.gps_raw_int_send(
                 int(self.t * 1e6),
                 mu.GPS_FIX_TYPE_3D_FIX if fix else mu.GPS_FIX_TYPE_NO_FIX,
