@@ -159,6 +159,7 @@ class Agent:
         self.prefix_positions = 0  # GLOBAL_POSITION_INT without a valid fix (not used)
         self.setup_cmd: np.ndarray | None = None  # PX4 set-points before flocking (ENU m/s)
         self.climbing = False  # PX4 take-off: setup_cmd climbs toward the layer's altitude
+        self.offboard_reentries = 0
         self.hold_since: float | None = None
         self.limit_checks: list[LimitCheck] = []
         self.limits_saved: dict[str, float] = {}
@@ -462,7 +463,8 @@ class Agent:
     def _failsafe(self, t: float, leader_known: bool) -> None:
         if self.core.is_root:
             return
-        if self.phase == Phase.HOLD and self.hold_since is not None and not leader_known:
+        orphaned = self.phase == Phase.HOLD and not leader_known and not self.done.is_set()
+        if orphaned and self.hold_since is not None:
             heard = self.core.heard_leader
             if orphan_action(t - self.hold_since, heard, False, self.orphan) == "land":
                 who = self.h.ids[self.core.leader]
@@ -649,8 +651,25 @@ class Agent:
         self.setup_cmd, self.climbing = None, False
         self.core.start_protocol(self.t, float(np.hypot(self.vel[0], self.vel[1])))
         self.event("flocking", f"at {self.pos[2]:.1f} m")
+        if link.flavour.name == "px4":
+            self._tasks.append(asyncio.get_running_loop().create_task(self._watch_offboard()))
         await self._wait_any(self.stop, self.done)
         return await self._finish(airborne=True)
+
+    async def _watch_offboard(self) -> None:
+        """PX4 in flight: back to OFFBOARD after a set-point loss failsafe
+        (:func:`launch.keep_offboard`); land if that keeps failing."""
+        link = self.link
+        assert link is not None
+        try:
+            while not self.done.is_set() and self.phase in (Phase.FLOCKING, Phase.HOLD):
+                await link.next_heartbeat(2.0)
+                await launch.keep_offboard(self)
+        except v.SetupError as exc:
+            self.reason = str(exc)
+            self.done.set()
+        except v.LinkLostError:
+            return
 
     async def _setup(self) -> None:
         """Wait for a fix, then take off the autopilot's way (:func:`launch.launch`)."""

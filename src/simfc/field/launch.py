@@ -25,13 +25,14 @@ import numpy as np
 from simfc.errors import InputError
 from simfc.field import limits
 from simfc.field import vehicle as v
-from simfc.field.autopilot import PX4_OFFBOARD
+from simfc.field.autopilot import PX4_HOLD, PX4_OFFBOARD
 
 if TYPE_CHECKING:
     from simfc.field.agent import Agent
 
 OFFBOARD_PRESTREAM_S = 1.5  # vehicle s of set-points before asking for OFFBOARD (> 2 Hz rule)
 MSG_HOME_POSITION = 242
+OFFBOARD_REENTRIES = 5
 
 
 async def check_limits(agent: Agent) -> None:
@@ -47,9 +48,9 @@ async def check_limits(agent: Agent) -> None:
     checks = limits.judge(ap, values, agent.sc, agent.core.world)
     agent.limit_checks = checks
     for c in checks:
-        if c.verdict == "unknown":
-            agent.event("limit_unknown", c.describe())
-    low = [c for c in checks if c.verdict in ("warn", "refuse")]
+        if c.verdict in ("unknown", "note"):
+            agent.event(f"limit_{c.verdict}", c.describe())
+    low = [c for c in checks if c.verdict in ("note", "warn", "refuse")]
     if not low:
         return
     if agent.cfg.set_vehicle_limits:
@@ -159,6 +160,25 @@ async def _launch_px4(agent: Agent) -> None:
     while agent.rel_alt < alt - 0.5:
         if not link.armed:
             raise v.SetupError("the vehicle disarmed during take-off")
-        if link.mode != PX4_OFFBOARD:
-            raise v.SetupError(f"the vehicle left OFFBOARD during take-off ({link.mode_name()})")
+        await keep_offboard(agent)
         await link.next_heartbeat(5.0)
+
+
+async def keep_offboard(agent: Agent) -> None:
+    """PX4 left OFFBOARD for Hold (its set-point loss failsafe: the stream stalled for
+    COM_OF_LOSS_T, e.g. on a busy companion): ask for OFFBOARD again, up to
+    :data:`OFFBOARD_REENTRIES` times a flight. Any other mode is someone else's choice (a pilot,
+    a GCS) and is left alone.
+
+    Raises:
+        SetupError: still out of OFFBOARD after the re-entries.
+    """
+    link = agent.link
+    assert link is not None
+    if link.flavour.name != "px4" or link.mode == PX4_OFFBOARD or link.mode != PX4_HOLD:
+        return
+    if agent.offboard_reentries >= OFFBOARD_REENTRIES:
+        raise v.SetupError(f"PX4 left OFFBOARD {agent.offboard_reentries + 1} times")
+    agent.offboard_reentries += 1
+    agent.event("offboard_lost", f"PX4 in {link.mode_name()}: asking for OFFBOARD again")
+    await link.set_mode(PX4_OFFBOARD, timeout_s=5.0)

@@ -14,7 +14,9 @@ scenario's needs, one :class:`LimitCheck` per parameter:
 - horizontal cap below the scenario's ``flocking.v_max_mps``: ``warn`` (followers that fall
   behind catch up more slowly than the simulator's);
 - climb or descent cap below the altitude hold's largest command (``v_max / 2``, as
-  :func:`simfc.dynamics.step`), acceleration cap below ``vehicle.a_max_mps2``: ``warn``.
+  :func:`simfc.dynamics.step`), acceleration cap below ``vehicle.a_max_mps2``: ``note`` (logged
+  as an event only: they slow the take-off and landing and the turns, not the formation; the
+  stock defaults of both autopilots are below the prototype scenario's here).
 
 With ``--set-vehicle-limits`` the agent raises every parameter below its need to the need
 (PARAM_SET, rounded up to the parameter's unit) and puts the old values back at the end of
@@ -33,7 +35,7 @@ from simfc.field.autopilot import Autopilot, LimitKind, LimitParam
 from simfc.scenario import Scenario
 from simfc.simulation import World
 
-Verdict = Literal["ok", "warn", "refuse", "unknown"]
+Verdict = Literal["ok", "note", "warn", "refuse", "unknown"]
 
 
 @dataclass(frozen=True)
@@ -101,7 +103,7 @@ def judge(
         elif value * p.to_si + 1e-9 < hard:
             verdict = "refuse"
         elif value * p.to_si + 1e-9 < want:
-            verdict = "warn"
+            verdict = "warn" if p.kind == "xy" else "note"
         else:
             verdict = "ok"
         out.append(LimitCheck(p, value, want, hard, verdict))
@@ -112,6 +114,6 @@ def raised_values(checks: list[LimitCheck]) -> dict[str, float]:
     """The new value (in the parameter's unit) of every parameter below its need."""
     out: dict[str, float] = {}
     for c in checks:
-        if c.verdict in ("warn", "refuse"):
+        if c.verdict in ("note", "warn", "refuse"):
             out[c.param.name] = math.ceil(c.need_si / c.param.to_si - 1e-9)
     return out
