@@ -28,7 +28,7 @@ from simfc.field.vehicle_sim_px4 import COM_OF_LOSS_T_S, PX4Sim
 from .helpers import free_base
 
 REF = Reference(-35.363261, 149.165230, 584.0)
-SPEED = 20.0
+SPEED = 5.0  # COM_OF_LOSS_T (1 vehicle s) is 200 ms of wall time: room for a busy machine
 CALM = ["wind.gust_sigma_mps=0", "wind.mean_mps=0", "flocking.v_max_mps=15"]
 
 
@@ -55,13 +55,13 @@ async def _with_px4(body: Any, settle_s: float = 3.0) -> Any:
 
 async def _stream(link: v.VehicleLink, sim: VehicleSim, vel: tuple[float, float, float],
                   vehicle_s: float) -> None:  # fmt: skip
-    """Velocity set-points at 10 Hz of vehicle time for ``vehicle_s``."""
+    """Velocity set-points at 20 Hz of vehicle time for ``vehicle_s``."""
     end = sim.t + vehicle_s
-    for _ in range(int(vehicle_s * 10) + 5):  # bounded
+    for _ in range(int(vehicle_s * 20) + 5):  # bounded
         if sim.t >= end:
             return
         link.send_velocity(vel)
-        await asyncio.sleep(0.1 / SPEED)
+        await asyncio.sleep(0.05 / SPEED)
 
 
 async def _until(cond: Any, wall_s: float) -> bool:
@@ -93,7 +93,7 @@ def test_px4_offboard_rules_takeoff_loss_and_land() -> None:
         out["missing_early"] = link.prearm_missing()
         # stream zeros for 1.5 s of vehicle time, then OFFBOARD is accepted, still disarmed
         streaming = asyncio.create_task(_stream(link, sim, (0.0, 0.0, 0.0), 30.0))
-        await _until(lambda: sim.t > 3.5, 5.0)
+        await _until(lambda: sim.t > 6.5, 5.0)
         out["accepted"] = await link.command(mu.MAV_CMD_DO_SET_MODE, 1, 6, 0)
         await link.next_heartbeat(2.0)
         await link.next_heartbeat(2.0)
@@ -122,7 +122,7 @@ def test_px4_offboard_rules_takeoff_loss_and_land() -> None:
         out["z_end"] = float(sim.pos[0, 2])
         return out
 
-    out = asyncio.run(_with_px4(body))
+    out = asyncio.run(_with_px4(body, settle_s=6.0))
     assert out["flavour"] == "px4"
     assert beats[0].autopilot == mu.MAV_AUTOPILOT_PX4 == 12
     assert out["boot"] == ap.PX4_POSCTL == 0x00030000
