@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import random
+import signal
 import socket
 import subprocess
 import sys
@@ -31,16 +32,50 @@ def free_base(count: int, step: int, kind: int = socket.SOCK_STREAM, tries: int 
     raise RuntimeError("no free ports on 127.0.0.1")
 
 
+def spawn_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.Popen[str]:
+    """Start ``python -m simfc.field.cli ARGS`` in its own process group (see :func:`kill_tree`)."""
+    return subprocess.Popen(
+        [*CLI, *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+        text=True,
+        env=env if env is not None else os.environ.copy(),
+        start_new_session=True,
+    )
+
+
+def kill_tree(proc: subprocess.Popen[str]) -> None:
+    """Kill ``proc`` and everything it started (its process group), then reap it: a test that
+    times out leaves no vehicle-sim or agent running to load the machine."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+    proc.communicate()
+
+
 def run_cli(
     *args: str, env: dict[str, str] | None = None, timeout: float = 120.0, cwd: Path | None = None
 ) -> subprocess.CompletedProcess[str]:
-    """Run ``python -m simfc.field.cli ARGS`` to the end (bounded by ``timeout`` s)."""
-    return subprocess.run(
+    """Run ``python -m simfc.field.cli ARGS`` to the end (bounded by ``timeout`` s; on the
+    time-out its whole process group is killed)."""
+    proc = subprocess.Popen(
         [*CLI, *args],
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
         text=True,
-        timeout=timeout,
         env=env if env is not None else os.environ.copy(),
         cwd=cwd,
-        stdin=subprocess.DEVNULL,
+        start_new_session=True,
     )
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        kill_tree(proc)
+        raise
+    finally:
+        if proc.poll() is None:
+            kill_tree(proc)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)

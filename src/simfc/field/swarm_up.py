@@ -21,12 +21,15 @@ has finished (the mission's ``--duration``, then landing), or until Ctrl-C, SIGT
 one that is still running after ``LAND_GRACE_S`` is killed. The vehicles stop last. An agent
 that dies without finishing (killed, crashed) has its status file rewritten as ``DEAD`` with
 its exit status, so the table and ``simfc swarm status`` never show a dead agent as flying.
+If ``swarm up`` itself dies (even by SIGKILL), every child gets SIGTERM from the kernel
+(Linux ``PR_SET_PDEATHSIG``): the agents land and the vehicle-sims stop, none is left running.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import ctypes
 import json
 import os
 import signal
@@ -34,6 +37,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any, Literal
 
 from simfc import scenario as scenario_mod
@@ -54,6 +58,7 @@ LAND_GRACE_S = 60.0
 PORT_STEP = 10
 PX4_LISTEN_OFFSET = 40  # PX4 SITL: sends to 14540 + i, listens on 14580 + i
 PID_FILE = "swarm.pid"
+PR_SET_PDEATHSIG = 1  # prctl(2) option: the signal a child gets when its parent dies
 
 
 @dataclass(frozen=True)
@@ -156,6 +161,23 @@ def _python_module() -> list[str]:
     return [sys.executable, "-m", "simfc.field.cli"]
 
 
+def die_with_parent() -> Callable[[], None] | None:
+    """A ``preexec_fn`` that has the child get SIGTERM when this process dies, however it
+    dies (Linux ``prctl(PR_SET_PDEATHSIG)``); None elsewhere. A swarm up killed by SIGKILL (a
+    test's time-out, the OOM killer) otherwise left its vehicle-sims running for ever."""
+    if not sys.platform.startswith("linux"):
+        return None
+    libc = ctypes.CDLL(None, use_errno=True)
+    parent = os.getpid()
+
+    def preexec() -> None:
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
+        if os.getppid() != parent:  # the parent died before prctl took effect
+            os._exit(1)
+
+    return preexec
+
+
 def prepare(cfg: SwarmConfig) -> dict[str, Path]:
     """Create the run folder and its input files; the paths of what was written."""
     out = cfg.out
@@ -215,7 +237,12 @@ async def _spawn(
     log = open(swarm.cfg.out / "proc" / f"{name}.log", "wb")  # noqa: SIM115 (handed to the child)
     try:
         proc = await asyncio.create_subprocess_exec(
-            *_python_module(), *args, stdin=asyncio.subprocess.DEVNULL, stdout=log, stderr=log
+            *_python_module(),
+            *args,
+            stdin=asyncio.subprocess.DEVNULL,
+            stdout=log,
+            stderr=log,
+            preexec_fn=die_with_parent(),
         )
     finally:
         log.close()

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from simfc.field.vehicle_sim import VehicleSim
 
 MAX_LAG_S = 1.0  # wall s the vehicle clock may fall behind before it slows down instead
-CATCH_UP_STEPS = 20  # physics steps run back to back, at most, before reading MAVLink again
+CATCH_UP_S = 0.2  # vehicle s run back to back, at most, before reading MAVLink again
 
 
 class _Clocked:
@@ -36,14 +36,18 @@ class _Clocked:
         time has passed.
 
         A step is due every ``dt / speed`` wall seconds. When the process falls behind (a busy
-        machine), up to :data:`CATCH_UP_STEPS` due steps run back to back and the loop then
-        yields, so the companion's commands are read even while catching up (a loop that only
-        yielded when it was ahead of time starved its own MAVLink reader: requests went
-        unanswered for as long as the machine was busy). Beyond :data:`MAX_LAG_S` behind, the
-        vehicle clock slows down rather than races.
+        machine), due steps run back to back for at most :data:`CATCH_UP_S` of vehicle time and
+        the loop then yields, so the companion's commands are read even while catching up (a
+        loop that only yielded when it was ahead of time starved its own MAVLink reader:
+        requests went unanswered for as long as the machine was busy). The batch is short in
+        vehicle time, well below the set-point time-outs (PX4's COM_OF_LOSS_T 1 s, ArduPilot's
+        GUID_TIMEOUT 3 s): a batch of 1 s could end OFFBOARD on a busy machine although the
+        companion had streamed on time. Beyond :data:`MAX_LAG_S` behind, the vehicle clock
+        slows down rather than races.
         """
         loop = asyncio.get_running_loop()
         period = self.sim.dt / self.sim.speed
+        batch = max(1, int(CATCH_UP_S / self.sim.dt + 1e-9))
         start = loop.time()
         k = 0
         while not self.stopped.is_set():
@@ -57,7 +61,7 @@ class _Clocked:
             if owed * period > MAX_LAG_S:
                 start += owed * period - MAX_LAG_S
                 owed = max(1, int(MAX_LAG_S / period))
-            for _ in range(min(owed, CATCH_UP_STEPS)):
+            for _ in range(min(owed, batch)):
                 k += 1
                 self.sim.step()
                 self.sim.emit()
