@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import signal
@@ -48,10 +49,8 @@ def spawn_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.Popen
 def kill_tree(proc: subprocess.Popen[str]) -> None:
     """Kill ``proc`` and everything it started (its process group), then reap it: a test that
     times out leaves no vehicle-sim or agent running to load the machine."""
-    try:
+    with contextlib.suppress(ProcessLookupError, PermissionError):
         os.killpg(proc.pid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
     proc.communicate()
 
 

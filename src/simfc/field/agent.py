@@ -35,7 +35,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
-import os
 import signal
 import time
 from collections import Counter, deque
@@ -48,11 +47,11 @@ import numpy as np
 from simfc import scenario as scenario_mod
 from simfc.controllers.simfc import predict_leader
 from simfc.errors import InputError
+from simfc.field import agent_status, failsafe, launch
 from simfc.field import autopilot as autopilots
-from simfc.field import launch
 from simfc.field import vehicle as v
 from simfc.field.core import AgentCore, Outgoing, Received
-from simfc.field.failsafe import ORPHAN_TIMEOUT_S, OrphanPolicy, orphan_action
+from simfc.field.failsafe import ORPHAN_TIMEOUT_S, OrphanPolicy
 from simfc.field.flightlog import FlightLogWriter, write_status
 from simfc.field.frames import Reference, geodetic_to_enu, ned_to_enu
 from simfc.field.limits import LimitCheck
@@ -74,7 +73,6 @@ EXIT_OK = 0
 EXIT_INPUT = 2
 EXIT_LINK_LOST = 3
 EXIT_SETUP_FAILED = 4
-MSG_GPI, MSG_LPN = 33, 32
 STATUS_EVERY_S = 0.25
 COUNTERS_EVERY_S = 5.0
 
@@ -203,69 +201,10 @@ class Agent:
         print(f"[{self.uav_id}] {name}" + (f": {detail}" if detail else ""), flush=True)
 
     def counters(self) -> dict[str, Any]:
-        ping = self.ping_final or self._ping_summary()
-        proto = self.core.proto
-        return {
-            "type": "counters",
-            "sent": {k: n for k, n in self.core.logical.items() if n},
-            "hello": self.hello,
-            "datagrams_sent": self.radio.sent if self.radio else 0,
-            "rx": dict(self.verifier.counts),
-            "received": dict(self.received),
-            "ignored": self.ignored,
-            "status_broadcasts": int(proto.status_sent.sum()) if proto else 0,
-            "leader_state_changes": int(proto.changes.sum()) if proto else 0,
-            "setpoints": self.setpoints,
-            "prefix_positions": self.prefix_positions,
-            "ping": ping,
-            "exit": self.exit_code,
-        }
-
-    def _ping_summary(self) -> dict[str, Any] | None:
-        """This UAV's PingAll results so far (pings still within their time-out not judged)."""
-        if self.core.ping is None or math.isnan(self.t):
-            return None
-        summary = self.core.ping.summary(self.t, self.i, self.i + 1)
-        return {k: (x if math.isfinite(x) else None) for k, x in summary.items()}
+        return agent_status.counters(self)
 
     def status(self) -> dict[str, Any]:
-        link = self.link
-        hb_age = (
-            time.monotonic() - link.last_heartbeat
-            if link and math.isfinite(link.last_heartbeat)
-            else None
-        )
-        return {
-            "id": self.uav_id,
-            "pid": os.getpid(),
-            "wall": time.time(),
-            "autopilot": link.flavour.name if link and link.autopilot else None,
-            "role": "root"
-            if self.core.is_root
-            else ("leader" if self.core.children else "follower"),
-            "phase": self.phase.name,
-            "reason": self.reason,
-            "mode": link.mode_name() if link else "-",
-            "armed": bool(link and link.armed),
-            "link": "lost"
-            if link and link.lost.done()
-            else ("ok" if hb_age is not None else "connecting"),
-            "heartbeat_age_s": hb_age,
-            "t": None if math.isnan(self.t) else self.t,
-            "mission_t": None
-            if self.t_mission is None or math.isnan(self.t)
-            else self.t - self.t_mission,
-            "leader": None if self.core.is_root else self.h.ids[self.core.leader],
-            "leader_age_s": self.leader_age,
-            "d_leader_m": self.d_leader,
-            "clock_rate": self.clock.rate,
-            "accepted": self.verifier.counts.get("accepted", 0),
-            "dropped": sum(
-                n for k, n in self.verifier.counts.items() if k not in ("accepted", "own")
-            ),
-            "finished": self.finished,
-            "exit": self.exit_code if self.finished else None,
-        }
+        return agent_status.status(self)
 
     def _write_status(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -395,7 +334,7 @@ class Agent:
         self._leader_info(t, obs)
         flying = self.phase in (Phase.FLOCKING, Phase.HOLD)
         if flying:
-            self._failsafe(t, bool(obs.has_leader[0]))
+            failsafe.leader_watch(self, t, bool(obs.has_leader[0]))
             self._mission_gate(t)
             if self.phase == Phase.HOLD:
                 assert self.hold is not None
@@ -459,36 +398,6 @@ class Agent:
         self.leader_age = float(t - self.core.kn.leader_stamp[self.i])
         q_l, _ = predict_leader(obs)
         self.d_leader = float(np.linalg.norm(self.pos - q_l[0])) if obs.has_leader[0] else None
-
-    def _failsafe(self, t: float, leader_known: bool) -> None:
-        if self.core.is_root:
-            return
-        orphaned = self.phase == Phase.HOLD and not leader_known and not self.done.is_set()
-        if orphaned and self.hold_since is not None:
-            heard = self.core.heard_leader
-            if orphan_action(t - self.hold_since, heard, False, self.orphan) == "land":
-                who = self.h.ids[self.core.leader]
-                self.reason = (
-                    f"leader {who} {'silent' if heard else 'never heard'} "
-                    f"for {t - self.hold_since:.0f} s, no successor"
-                )
-                self.event("orphan_land", f"{self.reason}: landing")
-                self.done.set()
-                return
-        if not leader_known and self.phase == Phase.FLOCKING:
-            self.phase, self.hold = Phase.HOLD, self.pos.copy()
-            self.hold_since = t
-            if self.core.heard_leader:
-                self.reason = f"leader {self.h.ids[self.core.leader]} silent"
-                age = self.leader_age if self.leader_age is not None else math.inf
-                self.event("leader_silent", f"{self.reason} for {age:.1f} s: holding position")
-            else:
-                self.reason = "waiting for the leader"
-        elif leader_known and self.phase == Phase.HOLD:
-            if self.reason.endswith("silent"):
-                self.event("leader_back", f"leader {self.h.ids[self.core.leader]} heard again")
-            self.phase, self.hold, self.reason = Phase.FLOCKING, None, "flocking"
-            self.hold_since = None
 
     def _mission_gate(self, t: float) -> None:
         if not self.core.is_root or self.t_mission is not None or self.t_flocking is None:
@@ -618,23 +527,10 @@ class Agent:
         )
         link.on("GLOBAL_POSITION_INT", self._on_gpi)
         link.on("LOCAL_POSITION_NED", self._on_lpn)
-        self.reason = "requesting telemetry"
-        interval = min(self.T0, 0.1)
-        for _ in range(5):
-            await link.request_interval(MSG_GPI, interval)
-            await link.request_interval(MSG_LPN, interval)
-            task: asyncio.Future[Any] = asyncio.ensure_future(self.telemetry.wait())
-            try:
-                await asyncio.wait([task, link.lost], timeout=2.0)
-            finally:
-                task.cancel()
-            if self.telemetry.is_set() or link.lost.done():
-                break
-        if not self.telemetry.is_set():
-            raise v.SetupError("the vehicle sends no GLOBAL_POSITION_INT")
+        await launch.request_telemetry(self, min(self.T0, 0.1))
         self.reason = "reading the vehicle's limits"
         await launch.check_limits(self)
-        setup = asyncio.ensure_future(self._setup())
+        setup = asyncio.ensure_future(launch.setup(self))
         stop = asyncio.ensure_future(self.stop.wait())
         try:
             await asyncio.wait([setup, stop], return_when="FIRST_COMPLETED")
@@ -652,42 +548,16 @@ class Agent:
         self.core.start_protocol(self.t, float(np.hypot(self.vel[0], self.vel[1])))
         self.event("flocking", f"at {self.pos[2]:.1f} m")
         if link.flavour.name == "px4":
-            self._tasks.append(asyncio.get_running_loop().create_task(self._watch_offboard()))
+            self._tasks.append(asyncio.get_running_loop().create_task(launch.watch_offboard(self)))
         await self._wait_any(self.stop, self.done)
         return await self._finish(airborne=True)
-
-    async def _watch_offboard(self) -> None:
-        """PX4 in flight: back to OFFBOARD after a set-point loss failsafe
-        (:func:`launch.keep_offboard`); land if that keeps failing."""
-        link = self.link
-        assert link is not None
-        try:
-            while not self.done.is_set() and self.phase in (Phase.FLOCKING, Phase.HOLD):
-                await link.next_heartbeat(2.0)
-                await launch.keep_offboard(self)
-        except v.SetupError as exc:
-            self.reason = str(exc)
-            self.done.set()
-        except v.LinkLostError:
-            return
-
-    async def _setup(self) -> None:
-        """Wait for a fix, then take off the autopilot's way (:func:`launch.launch`)."""
-        link = self.link
-        assert link is not None
-        self.reason = "waiting for a position fix"
-        for _ in range(int(self.cfg.arm_timeout_s) + 1):  # bounded: 1 s per round
-            if self.fix.is_set():
-                break
-            await link.next_heartbeat(1.0)
-        await launch.launch(self)
 
     async def _finish(self, airborne: bool) -> int:
         """Land (or hand over) and wait for the vehicle to disarm."""
         link = self.link
         assert link is not None
         self.phase = Phase.LANDING
-        self.ping_final = self._ping_summary()  # PingAll runs during the mission only
+        self.ping_final = agent_status.ping_summary(self)  # PingAll runs during the mission only
         orphan = self.reason.endswith("no successor")
         if not airborne or (self.cfg.on_stop == "none" and not orphan):
             self.event("stopped", self.reason)

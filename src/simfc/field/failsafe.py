@@ -14,14 +14,23 @@ Time-outs are vehicle seconds, counted from the moment the follower started hold
 - ``start_timeout_s + orphan_timeout_s`` for one that never heard its leader (the leader may
   still be arming: the root waits ``start_timeout_s`` for the swarm to get airborne).
 
+:func:`leader_watch` is the agent's side of it, once per control period: the HOLD and
+FLOCKING transitions, and the end of the flight when :func:`orphan_action` says ``land``.
+
 The action is to land where it is (LAND on ArduPilot, AUTO.LAND on PX4), whatever
 ``--on-stop`` says: a swarm that has lost its leaders is not handed over in LOITER.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
+
+from simfc.field.wire import Phase
+
+if TYPE_CHECKING:
+    from simfc.field.agent import Agent
 
 ORPHAN_TIMEOUT_S = 30.0
 OrphanAction = Literal["hold", "land"]
@@ -53,3 +62,38 @@ def orphan_action(
         return "hold"
     limit = policy.timeout_s if heard_leader else policy.start_timeout_s + policy.timeout_s
     return "land" if holding_s >= limit else "hold"
+
+
+def leader_watch(agent: Agent, t: float, leader_known: bool) -> None:
+    """One control period of a flying follower's leader watch: FLOCKING -> HOLD when the leader
+    is not known (silent for ``sensing.leader_timeout_s``, or never heard), HOLD -> FLOCKING
+    when it is heard again, and the end of the flight (``agent.done``, reason "... no
+    successor") when :func:`orphan_action` says ``land``."""
+    if agent.core.is_root:
+        return
+    orphaned = agent.phase == Phase.HOLD and not leader_known and not agent.done.is_set()
+    if orphaned and agent.hold_since is not None:
+        heard = agent.core.heard_leader
+        if orphan_action(t - agent.hold_since, heard, False, agent.orphan) == "land":
+            who = agent.h.ids[agent.core.leader]
+            agent.reason = (
+                f"leader {who} {'silent' if heard else 'never heard'} "
+                f"for {t - agent.hold_since:.0f} s, no successor"
+            )
+            agent.event("orphan_land", f"{agent.reason}: landing")
+            agent.done.set()
+            return
+    if not leader_known and agent.phase == Phase.FLOCKING:
+        agent.phase, agent.hold = Phase.HOLD, agent.pos.copy()
+        agent.hold_since = t
+        if agent.core.heard_leader:
+            agent.reason = f"leader {agent.h.ids[agent.core.leader]} silent"
+            age = agent.leader_age if agent.leader_age is not None else math.inf
+            agent.event("leader_silent", f"{agent.reason} for {age:.1f} s: holding position")
+        else:
+            agent.reason = "waiting for the leader"
+    elif leader_known and agent.phase == Phase.HOLD:
+        if agent.reason.endswith("silent"):
+            agent.event("leader_back", f"leader {agent.h.ids[agent.core.leader]} heard again")
+        agent.phase, agent.hold, agent.reason = Phase.FLOCKING, None, "flocking"
+        agent.hold_since = None

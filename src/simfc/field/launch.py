@@ -2,6 +2,7 @@
 
 :func:`check_limits` reads the autopilot's speed caps and refuses, warns or (asked to) raises
 them (:mod:`simfc.field.limits`); :func:`restore_limits` puts raised values back.
+:func:`request_telemetry` asks for the position stream; :func:`setup` waits for a fix and
 :func:`launch` runs the autopilot's sequence (``docs/field.md`` lists both with sources):
 
 - ArduPilot Copter: GUIDED (mode 4), arm (retried while the pre-arm checks fail),
@@ -16,9 +17,10 @@ them (:mod:`simfc.field.limits`); :func:`restore_limits` puts raised values back
 
 from __future__ import annotations
 
+import asyncio
 import sys
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -26,6 +28,7 @@ from simfc.errors import InputError
 from simfc.field import limits
 from simfc.field import vehicle as v
 from simfc.field.autopilot import PX4_HOLD, PX4_OFFBOARD
+from simfc.field.wire import Phase
 
 if TYPE_CHECKING:
     from simfc.field.agent import Agent
@@ -90,6 +93,57 @@ async def restore_limits(agent: Agent) -> None:
             agent.event("limit_restored", f"{name} = {old:g}")
         else:
             agent.event("limit_not_restored", f"{name} is still not {old:g}")
+
+
+MSG_GPI, MSG_LPN = 33, 32
+
+
+async def request_telemetry(agent: Agent, interval_s: float, tries: int = 5) -> None:
+    """Ask for GLOBAL_POSITION_INT and LOCAL_POSITION_NED every ``interval_s`` (vehicle s),
+    again every 2 s until the first position arrives (raises SetupError after ``tries``)."""
+    link = agent.link
+    assert link is not None
+    agent.reason = "requesting telemetry"
+    for _ in range(tries):
+        await link.request_interval(MSG_GPI, interval_s)
+        await link.request_interval(MSG_LPN, interval_s)
+        task: asyncio.Future[Any] = asyncio.ensure_future(agent.telemetry.wait())
+        try:
+            await asyncio.wait([task, link.lost], timeout=2.0)
+        finally:
+            task.cancel()
+        if agent.telemetry.is_set() or link.lost.done():
+            break
+    if not agent.telemetry.is_set():
+        raise v.SetupError("the vehicle sends no GLOBAL_POSITION_INT")
+
+
+async def setup(agent: Agent) -> None:
+    """Wait for a fix (bounded: 1 s per round), then take off the autopilot's way."""
+    link = agent.link
+    assert link is not None
+    agent.reason = "waiting for a position fix"
+    for _ in range(int(agent.cfg.arm_timeout_s) + 1):
+        if agent.fix.is_set():
+            break
+        await link.next_heartbeat(1.0)
+    await launch(agent)
+
+
+async def watch_offboard(agent: Agent) -> None:
+    """PX4 in flight: back to OFFBOARD after a set-point loss failsafe (:func:`keep_offboard`);
+    the agent lands (``done``) if that keeps failing."""
+    link = agent.link
+    assert link is not None
+    try:
+        while not agent.done.is_set() and agent.phase in (Phase.FLOCKING, Phase.HOLD):
+            await link.next_heartbeat(2.0)
+            await keep_offboard(agent)
+    except v.SetupError as exc:
+        agent.reason = str(exc)
+        agent.done.set()
+    except v.LinkLostError:
+        return
 
 
 async def launch(agent: Agent) -> None:
