@@ -38,7 +38,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import cast
 from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
@@ -128,8 +127,19 @@ class Datagram:
     mono: float
 
 
-class Radio(asyncio.DatagramProtocol):
-    """One agent's radio: sends encoded datagrams, delivers verified messages."""
+READ_BATCH = 256  # datagrams read per readiness of the socket, at most
+
+
+class Radio:
+    """One agent's radio: sends encoded datagrams, delivers verified messages.
+
+    The socket is read with ``loop.add_reader``, every waiting datagram at once (up to
+    :data:`READ_BATCH`): asyncio's datagram transport reads one datagram per turn of the event
+    loop, so an agent whose turns were long (a burst of MAVLink after a stall, on a busy
+    machine) received a few datagrams a second while its peers sent tens: the socket buffer
+    overflowed and what was read was older than the verifier's ``max_age_s`` (most pings lost,
+    followers that never heard their leader).
+    """
 
     def __init__(
         self,
@@ -142,7 +152,7 @@ class Radio(asyncio.DatagramProtocol):
         self.verifier = verifier
         self.peers = peers or {}
         self.on_message = on_message
-        self.transport: asyncio.DatagramTransport | None = None
+        self.sock: socket.socket | None = None
         self.sent = 0
         self.send_errors = 0
 
@@ -184,12 +194,22 @@ class Radio(asyncio.DatagramProtocol):
             ) from None
         sock.setblocking(False)
         radio = cls(spec, verifier, peers, on_message)
-        loop = asyncio.get_running_loop()
-        await loop.create_datagram_endpoint(lambda: radio, sock=sock)
+        radio.sock = sock
+        asyncio.get_running_loop().add_reader(sock.fileno(), radio._readable)
         return radio
 
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self.transport = cast(asyncio.DatagramTransport, transport)
+    def _readable(self) -> None:
+        if self.sock is None:
+            return
+        for _ in range(READ_BATCH):  # bounded: the rest on the next turn
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                self.error_received(exc)
+                continue
+            self.datagram_received(data, addr)
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
         now = time.time()
@@ -202,21 +222,30 @@ class Radio(asyncio.DatagramProtocol):
 
     def send(self, data: bytes, recipients: list[int]) -> None:
         """Send ``data`` to the swarm indices ``recipients`` (multicast: once, to the group)."""
-        if self.transport is None or self.transport.is_closing():
+        if self.sock is None:
             return
         if self.spec.multicast:
-            self.transport.sendto(data, (self.spec.host, self.spec.port))
-            self.sent += 1
+            self._sendto(data, (self.spec.host, self.spec.port))
             return
         for k in recipients:
             addr = self.peers.get(k)
             if addr is not None:
-                self.transport.sendto(data, addr)
-                self.sent += 1
+                self._sendto(data, addr)
+
+    def _sendto(self, data: bytes, addr: Address) -> None:
+        assert self.sock is not None
+        try:
+            self.sock.sendto(data, addr)
+        except OSError as exc:  # the send buffer is full (dropped, as on air), a peer down
+            self.error_received(exc)
+            return
+        self.sent += 1
 
     def close(self) -> None:
-        if self.transport is not None:
-            self.transport.close()
+        if self.sock is not None:
+            asyncio.get_running_loop().remove_reader(self.sock.fileno())
+            self.sock.close()
+            self.sock = None
 
 
 # --------------------------------------------------------------------------- RSS

@@ -71,6 +71,8 @@ __all__ = [
 # ArduPilot Copter flight modes (HEARTBEAT.custom_mode), kept here for the agent and the tests
 MODE_NAMES = ARDUPILOT_MODES
 
+READ_BATCH = 256  # UDP datagrams read per readiness of the socket, at most
+
 # SET_POSITION_TARGET_LOCAL_NED.type_mask: ignore x, y, z (1, 2, 4), ax, ay, az (64, 128, 256),
 # yaw (1024) and yaw rate (2048); use vx, vy, vz
 VELOCITY_ONLY = 0b1101_1100_0111  # 3527
@@ -251,27 +253,35 @@ class VehicleLink:
             self._fd = -1
 
     def _readable(self) -> None:
+        # UDP (PX4's offboard link): every waiting datagram (bounded), not one per loop turn
+        for _ in range(1 if self.is_tcp else READ_BATCH):
+            if self._fd < 0 or not self._read_once():
+                return
+
+    def _read_once(self) -> bool:
+        """Read and dispatch what one recv gives; False when nothing more is waiting."""
         try:
             data = self.conn.port.recv(65536) if self.is_tcp else self.conn.recv(65536)
         except (BlockingIOError, InterruptedError):
-            return
+            return False
         except OSError as exc:
             self.lose(f"link error ({exc.strerror or exc})")
-            return
+            return False
         if not data:
             if self.is_tcp:
                 self.lose("the vehicle closed the connection")
-            return
+            return False
         if isinstance(data, str):
             data = data.encode("latin-1")
         try:
             msgs = self.mav.parse_buffer(data) or []
         except Exception:  # pymavlink raises MAVError on a corrupt stream without robust parsing
-            return
+            return True
         for m in msgs:
             if m.get_type() == "BAD_DATA":
                 continue
             self._dispatch(m)
+        return True
 
     def _dispatch(self, m: Any) -> None:
         kind = m.get_type()
