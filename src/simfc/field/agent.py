@@ -5,11 +5,13 @@ control period) is the clock: each message carries ``time_boot_ms``, and wheneve
 period T0 of *vehicle* time has passed the agent runs one period of :class:`AgentCore`
 (knowledge from the messages received since the last one, the controller, Algorithm 2) and
 sends the velocity setpoint (every position message, so at least 10 Hz of vehicle time) and
-the messages that are due. A simulator running faster than real time therefore runs the
-agent faster too. Wall time is used only where the network is concerned: the radio's time
-stamps (UNIX time, like MAVLink 2 signing's), the link watchdog, and set-up time-outs. A
-received message's send time on the vehicle clock is its arrival time less its network delay
-(wall clock) times the vehicle clock's measured rate.
+the messages that are due; of a burst of positions read at once (after a stall) only the
+newest is taken, so a busy agent runs fewer periods instead of falling behind its vehicle.
+A simulator running faster than real time therefore runs the agent faster too. Wall time is
+used only where the network is concerned: the radio's time stamps (UNIX time, like MAVLink 2
+signing's), the link watchdog, and set-up time-outs. A received message's send time on the
+vehicle clock is its arrival time less its network delay (wall clock) times the vehicle
+clock's measured rate.
 
 Life of an agent: connect (tcp/udp/serial) and wait for a heartbeat (its ``autopilot`` field
 says ArduPilot or PX4, unless ``--autopilot`` does); request telemetry; check the autopilot's
@@ -155,6 +157,8 @@ class Agent:
         self.fix = asyncio.Event()  # a position with a valid fix arrived
         self.telemetry = asyncio.Event()  # any GLOBAL_POSITION_INT arrived
         self.prefix_positions = 0  # GLOBAL_POSITION_INT without a valid fix (not used)
+        self._gpi: Any = None  # the newest GLOBAL_POSITION_INT not yet taken
+        self.coalesced = 0  # positions superseded by a newer one before they were taken
         self.setup_cmd: np.ndarray | None = None  # PX4 set-points before flocking (ENU m/s)
         self.climbing = False  # PX4 take-off: setup_cmd climbs toward the layer's altitude
         self.offboard_reentries = 0
@@ -200,20 +204,14 @@ class Agent:
         self.log.flush()
         print(f"[{self.uav_id}] {name}" + (f": {detail}" if detail else ""), flush=True)
 
-    def counters(self) -> dict[str, Any]:
-        return agent_status.counters(self)
-
-    def status(self) -> dict[str, Any]:
-        return agent_status.status(self)
-
     def _write_status(self, force: bool = False) -> None:
         now = time.monotonic()
         if force or now - self._status_at >= STATUS_EVERY_S:
             self._status_at = now
-            write_status(self.cfg.status_path, self.status())
+            write_status(self.cfg.status_path, agent_status.status(self))
         if now - self._counters_at >= COUNTERS_EVERY_S:
             self._counters_at = now
-            self.log.write(self.counters())
+            self.log.write(agent_status.counters(self))
 
     # ------------------------------------------------------------------ radio
 
@@ -294,6 +292,21 @@ class Agent:
         return not (m.lat == 0 and m.lon == 0) and (fix_type < 0 or fix_type >= 3)
 
     def _on_gpi(self, m: Any) -> None:
+        """Keep the newest GLOBAL_POSITION_INT; it is taken once the messages read with it have
+        been dispatched (:meth:`_take_gpi`). After a stall (a busy machine) one read brings a
+        burst of positions: running a control period for each made the agent fall further
+        behind its vehicle (replies to its requests queued behind ever more positions, its
+        datagrams read stale); it now runs one, on the newest position."""
+        if self._gpi is None:
+            asyncio.get_running_loop().call_soon(self._take_gpi)
+        else:
+            self.coalesced += 1
+        self._gpi = m
+
+    def _take_gpi(self) -> None:
+        m, self._gpi = self._gpi, None
+        if m is None:
+            return
         t = m.time_boot_ms / 1000.0
         if not math.isnan(self.t) and t < self.t - 1.0 and self.link is not None:
             self.link.lose("the vehicle clock went backwards (autopilot rebooted?)")
@@ -492,7 +505,7 @@ class Agent:
             for task in self._tasks:
                 task.cancel()
             self.finished = True
-            self.log.write(self.counters())
+            self.log.write(agent_status.counters(self))
             self._write_status(force=True)
             self.log.close()
             if self.radio is not None:

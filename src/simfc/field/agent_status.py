@@ -30,6 +30,7 @@ def counters(agent: Agent) -> dict[str, Any]:
         "leader_state_changes": int(proto.changes.sum()) if proto else 0,
         "setpoints": agent.setpoints,
         "prefix_positions": agent.prefix_positions,
+        "coalesced_positions": agent.coalesced,
         "ping": ping,
         "exit": agent.exit_code,
     }
