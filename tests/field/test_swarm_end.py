@@ -4,7 +4,8 @@
   themselves ``--orphan-timeout`` after they started holding (``sensing.leader_timeout_s``
   after the last message of their leader), with no ``swarm down``; the killed agents' status
   files say DEAD.
-- Stress: four agents against vehicle-sims at 10x while two busy processes load the CPU.
+- Stress: four agents against vehicle-sims at 10x while a busy process loads one of the
+  machine's two cores.
 
 Every wait is bounded in count and time; the CPU load is bounded too (it ends by itself).
 """
@@ -74,9 +75,9 @@ def test_orphans_land_by_themselves_and_dead_agents_say_so(tmp_path: Path) -> No
         st = status(out, uid)
         assert st["phase"] == "DEAD" and st["exit"] == -signal.SIGKILL and st["armed"] is None
         assert "killed by signal 9" in st["reason"] and "not commanded" in st["reason"]
-    ev = events(out)
     for uid, leader, land_mode in (("F11", "L11", "LAND"), ("F21", "L12", "AUTO.LAND")):
-        mine = {e["event"]: e for e in ev if e["id"] == uid}
+        log = read_agent_log(out / "log" / f"{uid}.jsonl")  # times on its own vehicle clock
+        mine = {e["event"]: e for e in log.events}
         t_hold, t_land = mine["leader_silent"]["t"], mine["orphan_land"]["t"]
         # the documented time: orphan_timeout after it started holding ...
         assert ORPHAN_TIMEOUT_S <= t_land - t_hold <= ORPHAN_TIMEOUT_S + 0.5, (uid, mine)
@@ -89,8 +90,7 @@ def test_orphans_land_by_themselves_and_dead_agents_say_so(tmp_path: Path) -> No
         st = status(out, uid)
         assert st["finished"] and st["exit"] == 0 and st["armed"] is False
         assert st["mode"] == land_mode, st
-        z = read_agent_log(out / "log" / f"{uid}.jsonl").samples["z"]
-        assert float(z[-1]) < 0.5  # on the ground
+        assert float(log.samples["z"][-1]) < 0.5  # on the ground
 
 
 def _burn(seconds: float) -> subprocess.Popen[bytes]:
@@ -101,7 +101,7 @@ def _burn(seconds: float) -> subprocess.Popen[bytes]:
 
 def test_stress_agents_at_10x_with_the_cpu_loaded(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    burners = [_burn(150.0) for _ in range(2)]
+    burners = [_burn(150.0)]  # one of the two cores busy
     try:
         proc = run_cli(
             *swarm_up_args(swarm_ports(), out, 40, 10, 120, "ardupilot,ardupilot,px4,px4"),

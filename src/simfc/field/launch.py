@@ -36,6 +36,7 @@ if TYPE_CHECKING:
 OFFBOARD_PRESTREAM_S = 1.5  # vehicle s of set-points before asking for OFFBOARD (> 2 Hz rule)
 MSG_HOME_POSITION = 242
 OFFBOARD_REENTRIES = 5
+TAKEOFF_TRIES = 3  # ArduPilot: arm and take off again if it disarmed before the take-off
 
 
 async def check_limits(agent: Agent) -> None:
@@ -162,14 +163,23 @@ async def _launch_ardupilot(agent: Agent) -> None:
     agent.reason = "GUIDED"
     await link.set_mode(v.GUIDED)
     agent.event("mode", "GUIDED")
-    agent.reason = "arming"
-    attempts = await link.arm(
-        agent.cfg.arm_timeout_s, log=lambda s: agent.event("arming_refused", s)
-    )
-    agent.event("armed", f"after {attempts} attempt(s)")
     alt = agent.core.z_ref
-    agent.reason = f"taking off to {alt:.1f} m"
-    await link.takeoff(alt)
+    for attempt in range(1, TAKEOFF_TRIES + 1):
+        agent.reason = "arming"
+        attempts = await link.arm(
+            agent.cfg.arm_timeout_s, log=lambda s: agent.event("arming_refused", s)
+        )
+        agent.event("armed", f"after {attempts} attempt(s)")
+        agent.reason = f"taking off to {alt:.1f} m"
+        try:
+            await link.takeoff(alt)
+            break
+        except v.SetupError:
+            if link.armed or attempt == TAKEOFF_TRIES:
+                raise
+            # Copter disarms by itself DISARM_DELAY (10 vehicle s) after arming without a
+            # take-off: a stalled companion (or a sped-up vehicle) can miss that window
+            agent.event("disarmed_before_takeoff", "the vehicle disarmed itself: arming again")
     agent.event("takeoff", f"to {alt:.1f} m")
     while agent.rel_alt < alt - 0.5:
         if not link.armed:
