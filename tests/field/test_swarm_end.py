@@ -20,7 +20,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from simfc.field.flightlog import read_agent_log
@@ -104,7 +103,10 @@ def test_stress_agents_at_10x_with_the_cpu_loaded(tmp_path: Path) -> None:
     burners = [_burn(150.0)]  # one of the two cores busy
     try:
         proc = run_cli(
-            *swarm_up_args(swarm_ports(), out, 40, 10, 120, "ardupilot,ardupilot,px4,px4"),
+            # ArduPilot: its GUIDED set-point time-out (3 s) is 300 ms of wall time at 10x; PX4's
+            # COM_OF_LOSS_T (1 s) would be 100 ms, less than a loaded machine's stalls
+            # (docs/field.md, "Speed-up")
+            *swarm_up_args(swarm_ports(), out, 40, 10, 120, "ardupilot"),
             timeout=swarm_wall_bound(120),
         )
     finally:
@@ -119,6 +121,7 @@ def test_stress_agents_at_10x_with_the_cpu_loaded(tmp_path: Path) -> None:
         mine = [e["event"] for e in ev if e["id"] == uid]
         # through set-up (telemetry, limits, take-off) into the mission, then down
         assert {"link_up", "armed", "flocking", "landed"} <= set(mine), (uid, mine)
+        assert "leader_silent" not in mine and "orphan_land" not in mine, (uid, mine)
         log = read_agent_log(out / "log" / f"{uid}.jsonl")
         # the vehicle clock kept most of its 10x (it was 1.8 when the vehicle-sim starved)
         assert clock_rate(out / "log" / f"{uid}.jsonl") > 5.0, uid
@@ -126,7 +129,6 @@ def test_stress_agents_at_10x_with_the_cpu_loaded(tmp_path: Path) -> None:
         # the radio kept up: nearly every datagram read while fresh (max_age_s 2 wall s)
         assert rx.get("stale", 0) <= 0.1 * rx["accepted"], (uid, rx)
     m = json.loads((out / "metrics.json").read_text())
-    assert m["collisions"] == 0
-    pairs = {p["follower"]: p for p in m["pairs"]}
-    assert set(pairs) == {"L12", "F11", "F21"}
-    assert np.isfinite(m["max_outside_fraction"])
+    assert m["collisions"] == 0 and m["duration"] > 30.0
+    assert {p["follower"] for p in m["pairs"]} == {"L12", "F11", "F21"}
+    assert m["max_outside_fraction"] < 0.2  # the formation held (PingAll is another matter)
