@@ -170,8 +170,9 @@ def test_killed_leader_its_follower_holds_then_swarm_down(tmp_path: Path) -> Non
         assert "killed by signal 9" in dead["reason"] and dead["heartbeat_age_s"] is None
         wide = {**os.environ, "COLUMNS": "300"}  # one table row per line
         table = run_cli("swarm", "status", str(out), env=wide, timeout=60)
-        row = next(line for line in table.stdout.splitlines() if "L12" in line and "DEAD" in line)
-        assert "FLOCKING" not in row
+        row = next(line for line in table.stdout.splitlines() if line.startswith("│ L12 "))
+        cells = [c.strip() for c in row.split("│")]
+        assert cells[3:6] == ["DEAD", "?", "?"], cells  # phase, mode, armed
         down = run_cli("swarm", "down", str(out), "--timeout", "90", timeout=120)
         assert down.returncode == 0, down.stderr
         _, err = up.communicate(timeout=swarm_wall_bound(0))
