@@ -138,3 +138,37 @@ def test_model_rss_is_the_path_loss_model() -> None:
     samples = [noisy.sample(BAND_5G, 30.0, ("127.0.0.1", 1)) for _ in range(400)]
     assert np.std(samples) == pytest.approx(2.0, rel=0.2)
     assert all(math.isfinite(x) for x in samples)
+
+
+def test_every_waiting_datagram_is_read_at_once() -> None:
+    """A burst of datagrams waiting in the socket is read in one turn of the event loop (not
+    one per turn, as asyncio's datagram transport reads: a busy agent then fell behind its
+    peers and read them stale)."""
+    import time
+
+    base = free_base(2, 1, socket.SOCK_DGRAM)
+    peers = {0: ("127.0.0.1", base), 1: ("127.0.0.1", base + 1)}
+    got: list[Datagram] = []
+    burst = 50
+
+    async def main() -> int:
+        a = await Radio.open(
+            RadioSpec("127.0.0.1", base), Verifier(KEY, 2, own=0), peers, lambda d: None
+        )
+        b = await Radio.open(
+            RadioSpec("127.0.0.1", base + 1), Verifier(KEY, 2, own=1), peers, got.append
+        )
+        try:
+            for seq in range(1, burst + 1):
+                msg = Message(MsgKind.BEACON, 0, BROADCAST, seq, int(time.time() * 1e6),
+                              Phase.FLOCKING)  # fmt: skip
+                a.send(encode(msg, KEY), [1])
+            # on loopback each sendto has queued its datagram in b's socket when it returns
+            for _ in range(3):  # three turns: b's reader runs once or twice
+                await asyncio.sleep(0)
+            return len(got)
+        finally:
+            a.close()
+            b.close()
+
+    assert asyncio.run(main()) == burst

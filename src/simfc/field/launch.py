@@ -35,6 +35,7 @@ if TYPE_CHECKING:
 
 OFFBOARD_PRESTREAM_S = 1.5  # vehicle s of set-points before asking for OFFBOARD (> 2 Hz rule)
 MSG_HOME_POSITION = 242
+MSG_GPI, MSG_LPN = 33, 32  # GLOBAL_POSITION_INT, LOCAL_POSITION_NED
 OFFBOARD_REENTRIES = 5
 TAKEOFF_TRIES = 3  # ArduPilot: arm and take off again if it disarmed before the take-off
 
@@ -94,9 +95,6 @@ async def restore_limits(agent: Agent) -> None:
             agent.event("limit_restored", f"{name} = {old:g}")
         else:
             agent.event("limit_not_restored", f"{name} is still not {old:g}")
-
-
-MSG_GPI, MSG_LPN = 33, 32
 
 
 async def request_telemetry(agent: Agent, interval_s: float, tries: int = 5) -> None:
