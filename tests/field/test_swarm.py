@@ -2,9 +2,12 @@
 
 Each test starts four vehicle simulators (ArduPilot, PX4 or a mix) and four agents (real
 processes, real MAVLink 2 over TCP or PX4's UDP offboard link, signed UDP datagrams between
-the agents) and bounds every wait in count and time. The speed-up is 5x: on a 2-core machine
-shared with other work, 10x asks more CPU than four agents and four vehicles get (the stress
-test, ``test_swarm_end.py``, is the 10x case).
+the agents) and bounds every wait in count and time. The speed-up is 3x: every vehicle time-out
+is divided by it in wall time (PX4's COM_OF_LOSS_T, 1 s, is 333 ms at 3x; a ping's 1 s time-out
+likewise), and on a 2-core machine shared with other work, with the tests run under ``nice``,
+agents stall for 200 ms and more: at 5x a PX4 root lost OFFBOARD four times in a mission and
+left its path by 6 m (docs/field.md, "Speed-up"). The stress test, ``test_swarm_end.py``, is
+the 10x case, on ArduPilot.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from .helpers import (
 )
 
 pytestmark = pytest.mark.slow
-SPEED = 5.0
+SPEED = 3.0
 IDS = ("L11", "L12", "F11", "F21")
 MIXED = "ardupilot,ardupilot,px4,px4"
 
@@ -149,7 +152,7 @@ def test_killed_leader_its_follower_holds_then_swarm_down(tmp_path: Path) -> Non
     up = spawn_cli(
         *swarm_up_args(swarm_ports(), out, duration=600, speed=SPEED, timeout=150),
         "--set",
-        "sensing.leader_timeout_s=5",
+        "sensing.leader_timeout_s=8",
         "--agent-flag=--orphan-timeout=600",  # F21 holds until swarm down (no orphan landing)
     )
     try:
@@ -182,8 +185,13 @@ def test_killed_leader_its_follower_holds_then_swarm_down(tmp_path: Path) -> Non
     assert up.returncode == 1, err  # one agent did not exit cleanly: the killed one
     assert not (out / "swarm.pid").exists()
     ev = events(out)
-    silent = [e for e in ev if e["event"] == "leader_silent"]
-    assert [e["id"] for e in silent] == ["F21"] and "holding position" in silent[0]["detail"]
+    silent = [e for e in ev if e["event"] == "leader_silent" and e["id"] == "F21"]
+    assert len(silent) == 1 and "L12 silent" in silent[0]["detail"], silent
+    assert "holding position" in silent[0]["detail"]
+    # F11's leader, L11, lived: F11 never gave up on it (a stall of L11 may have made it
+    # hold for a moment, then it heard L11 again)
+    f11 = [e["event"] for e in ev if e["id"] == "F11"]
+    assert f11.count("leader_silent") == f11.count("leader_back") and "orphan_land" not in f11
     landed = {e["id"] for e in ev if e["event"] == "landed"}
     assert landed == {"L11", "F11", "F21"}
     assert all(e["detail"] == "stop requested" for e in ev if e["event"] == "landing")

@@ -46,8 +46,8 @@ ORPHAN_TIMEOUT_S = 10.0
 def test_orphans_land_by_themselves_and_dead_agents_say_so(tmp_path: Path) -> None:
     out = tmp_path / "run"
     up = spawn_cli(
-        # F11 flies ArduPilot, F21 PX4: both ways of landing
-        *swarm_up_args(swarm_ports(), out, 600, 5, 150, "ardupilot,ardupilot,ardupilot,px4"),
+        # F11 flies ArduPilot, F21 PX4: both ways of landing; 3x, as in test_swarm.py
+        *swarm_up_args(swarm_ports(), out, 600, 3, 150, "ardupilot,ardupilot,ardupilot,px4"),
         "--set",
         f"sensing.leader_timeout_s={LEADER_TIMEOUT_S:g}",
         f"--agent-flag=--orphan-timeout={ORPHAN_TIMEOUT_S:g}",
