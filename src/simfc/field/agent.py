@@ -5,22 +5,31 @@ control period) is the clock: each message carries ``time_boot_ms``, and wheneve
 period T0 of *vehicle* time has passed the agent runs one period of :class:`AgentCore`
 (knowledge from the messages received since the last one, the controller, Algorithm 2) and
 sends the velocity setpoint (every position message, so at least 10 Hz of vehicle time) and
-the messages that are due. A simulator running faster than real time therefore runs the
-agent faster too. Wall time is used only where the network is concerned: the radio's time
-stamps (UNIX time, like MAVLink 2 signing's), the link watchdog, and set-up time-outs. A
-received message's send time on the vehicle clock is its arrival time less its network delay
-(wall clock) times the vehicle clock's measured rate.
+the messages that are due; of a burst of positions read at once (after a stall) only the
+newest is taken, so a busy agent runs fewer periods instead of falling behind its vehicle.
+A simulator running faster than real time therefore runs the agent faster too. Wall time is
+used only where the network is concerned: the radio's time stamps (UNIX time, like MAVLink 2
+signing's), the link watchdog, and set-up time-outs. A received message's send time on the
+vehicle clock is its arrival time less its network delay (wall clock) times the vehicle
+clock's measured rate.
 
-Life of an agent: connect (tcp/udp/serial) and wait for a heartbeat; request telemetry;
-GUIDED; arm (retried while the autopilot refuses); take off to the UAV's layer altitude;
-fly. Every UAV greets every other with a BEACON each second until the mission starts; the root
-starts its trajectory once every UAV has reported itself airborne (or after ``start_timeout_s``)
-and the mission flag spreads with every message. The mission lasts ``duration_s`` of vehicle
-time, then (or on SIGINT/SIGTERM) the agent lands (LAND) or, as asked, hands over in LOITER or
-just stops commanding. Failsafes: a follower whose leader has been silent for
-``sensing.leader_timeout_s`` holds its position (velocity setpoints toward the point where
-the silence was noticed; ``HOLD`` in its status, ``leader_silent`` in its log) until the
-leader is heard again; if the vehicle link is lost, the agent stops and exits with status 3.
+Life of an agent: connect (tcp/udp/serial) and wait for a heartbeat (its ``autopilot`` field
+says ArduPilot or PX4, unless ``--autopilot`` does); request telemetry; check the autopilot's
+speed caps (:mod:`simfc.field.limits`); take off the autopilot's way
+(:mod:`simfc.field.launch`: GUIDED, arm, MAV_CMD_NAV_TAKEOFF; or OFFBOARD after streaming set-
+points, arm, climb by set-points); fly. Positions without a valid fix (latitude and longitude
+0, or GPS_RAW_INT without a 3-D fix) advance the clock only: they are neither flown on nor
+logged. Every UAV greets every other with a BEACON each second until the mission starts; the
+root starts its trajectory once every UAV has reported itself airborne (or after
+``start_timeout_s``) and the mission flag spreads with every message. The mission lasts
+``duration_s`` of vehicle time, then (or on SIGINT/SIGTERM) the agent lands (LAND) or, as
+asked, hands over in LOITER or just stops commanding. Failsafes: a follower whose leader has
+been silent for ``sensing.leader_timeout_s`` holds its position (velocity setpoints toward the
+point where the silence was noticed; ``HOLD`` in its status, ``leader_silent`` in its log)
+until the leader is heard again, and lands when :func:`simfc.field.failsafe.orphan_action`
+says so (``--orphan-timeout``, no successor); ``--duration`` bounds every agent, also one that
+never hears the mission start (from its flocking start plus ``--start-timeout``); if the
+vehicle link is lost, the agent stops and exits with status 3.
 """
 
 from __future__ import annotations
@@ -39,10 +48,15 @@ import numpy as np
 
 from simfc import scenario as scenario_mod
 from simfc.controllers.simfc import predict_leader
+from simfc.errors import InputError
+from simfc.field import agent_status, failsafe, launch
+from simfc.field import autopilot as autopilots
 from simfc.field import vehicle as v
 from simfc.field.core import AgentCore, Outgoing, Received
+from simfc.field.failsafe import ORPHAN_TIMEOUT_S, OrphanPolicy
 from simfc.field.flightlog import FlightLogWriter, write_status
 from simfc.field.frames import Reference, geodetic_to_enu, ned_to_enu
+from simfc.field.limits import LimitCheck
 from simfc.field.radio import (
     Address,
     Datagram,
@@ -58,9 +72,9 @@ from simfc.rng import stream
 from simfc.scenario import Scenario
 
 EXIT_OK = 0
+EXIT_INPUT = 2
 EXIT_LINK_LOST = 3
 EXIT_SETUP_FAILED = 4
-MSG_GPI, MSG_LPN = 33, 32
 STATUS_EVERY_S = 0.25
 COUNTERS_EVERY_S = 5.0
 
@@ -87,6 +101,9 @@ class AgentConfig:
     on_stop: str = "land"
     rss: str = "auto"
     max_age_s: float = 2.0
+    autopilot: str = "auto"  # auto (from the heartbeat), ardupilot or px4
+    orphan_timeout_s: float = ORPHAN_TIMEOUT_S
+    set_vehicle_limits: bool = False
 
 
 class ClockRate:
@@ -137,7 +154,18 @@ class Agent:
         self.pos = np.zeros(3)
         self.vel = np.zeros(3)
         self.lpn: tuple[float, np.ndarray] | None = None
-        self.fix = asyncio.Event()
+        self.fix = asyncio.Event()  # a position with a valid fix arrived
+        self.telemetry = asyncio.Event()  # any GLOBAL_POSITION_INT arrived
+        self.prefix_positions = 0  # GLOBAL_POSITION_INT without a valid fix (not used)
+        self._gpi: Any = None  # the newest GLOBAL_POSITION_INT not yet taken
+        self.coalesced = 0  # positions superseded by a newer one before they were taken
+        self.setup_cmd: np.ndarray | None = None  # PX4 set-points before flocking (ENU m/s)
+        self.climbing = False  # PX4 take-off: setup_cmd climbs toward the layer's altitude
+        self.offboard_reentries = 0
+        self.hold_since: float | None = None
+        self.limit_checks: list[LimitCheck] = []
+        self.limits_saved: dict[str, float] = {}
+        self.orphan = OrphanPolicy(cfg.orphan_timeout_s, start_timeout_s=cfg.start_timeout_s)
         self.next_tick = -math.inf
         self.cmd = np.zeros(3)
         self.hold: np.ndarray | None = None
@@ -176,75 +204,14 @@ class Agent:
         self.log.flush()
         print(f"[{self.uav_id}] {name}" + (f": {detail}" if detail else ""), flush=True)
 
-    def counters(self) -> dict[str, Any]:
-        ping = self.ping_final or self._ping_summary()
-        proto = self.core.proto
-        return {
-            "type": "counters",
-            "sent": {k: n for k, n in self.core.logical.items() if n},
-            "hello": self.hello,
-            "datagrams_sent": self.radio.sent if self.radio else 0,
-            "rx": dict(self.verifier.counts),
-            "received": dict(self.received),
-            "ignored": self.ignored,
-            "status_broadcasts": int(proto.status_sent.sum()) if proto else 0,
-            "leader_state_changes": int(proto.changes.sum()) if proto else 0,
-            "setpoints": self.setpoints,
-            "ping": ping,
-            "exit": self.exit_code,
-        }
-
-    def _ping_summary(self) -> dict[str, Any] | None:
-        """This UAV's PingAll results so far (pings still within their time-out not judged)."""
-        if self.core.ping is None or math.isnan(self.t):
-            return None
-        summary = self.core.ping.summary(self.t, self.i, self.i + 1)
-        return {k: (x if math.isfinite(x) else None) for k, x in summary.items()}
-
-    def status(self) -> dict[str, Any]:
-        link = self.link
-        hb_age = (
-            time.monotonic() - link.last_heartbeat
-            if link and math.isfinite(link.last_heartbeat)
-            else None
-        )
-        return {
-            "id": self.uav_id,
-            "role": "root"
-            if self.core.is_root
-            else ("leader" if self.core.children else "follower"),
-            "phase": self.phase.name,
-            "reason": self.reason,
-            "mode": v.mode_name(link.mode) if link and link.mode >= 0 else "-",
-            "armed": bool(link and link.armed),
-            "link": "lost"
-            if link and link.lost.done()
-            else ("ok" if hb_age is not None else "connecting"),
-            "heartbeat_age_s": hb_age,
-            "t": None if math.isnan(self.t) else self.t,
-            "mission_t": None
-            if self.t_mission is None or math.isnan(self.t)
-            else self.t - self.t_mission,
-            "leader": None if self.core.is_root else self.h.ids[self.core.leader],
-            "leader_age_s": self.leader_age,
-            "d_leader_m": self.d_leader,
-            "clock_rate": self.clock.rate,
-            "accepted": self.verifier.counts.get("accepted", 0),
-            "dropped": sum(
-                n for k, n in self.verifier.counts.items() if k not in ("accepted", "own")
-            ),
-            "finished": self.finished,
-            "exit": self.exit_code if self.finished else None,
-        }
-
     def _write_status(self, force: bool = False) -> None:
         now = time.monotonic()
         if force or now - self._status_at >= STATUS_EVERY_S:
             self._status_at = now
-            write_status(self.cfg.status_path, self.status())
+            write_status(self.cfg.status_path, agent_status.status(self))
         if now - self._counters_at >= COUNTERS_EVERY_S:
             self._counters_at = now
-            self.log.write(self.counters())
+            self.log.write(agent_status.counters(self))
 
     # ------------------------------------------------------------------ radio
 
@@ -317,25 +284,59 @@ class Agent:
     def _on_lpn(self, m: Any) -> None:
         self.lpn = (m.time_boot_ms / 1000.0, ned_to_enu(np.array([m.vx, m.vy, m.vz])))
 
+    def has_fix(self, m: Any) -> bool:
+        """A GLOBAL_POSITION_INT is a position only with a fix: not at latitude and longitude 0
+        (what ArduPilot sends before its EKF has an origin), and with a 3-D fix in the last
+        GPS_RAW_INT if the vehicle sends those."""
+        fix_type = self.link.fix_type if self.link is not None else -1
+        return not (m.lat == 0 and m.lon == 0) and (fix_type < 0 or fix_type >= 3)
+
     def _on_gpi(self, m: Any) -> None:
+        """Keep the newest GLOBAL_POSITION_INT; it is taken once the messages read with it have
+        been dispatched (:meth:`_take_gpi`). After a stall (a busy machine) one read brings a
+        burst of positions: running a control period for each made the agent fall further
+        behind its vehicle (replies to its requests queued behind ever more positions, its
+        datagrams read stale); it now runs one, on the newest position."""
+        if self._gpi is None:
+            asyncio.get_running_loop().call_soon(self._take_gpi)
+        else:
+            self.coalesced += 1
+        self._gpi = m
+
+    def _take_gpi(self) -> None:
+        m, self._gpi = self._gpi, None
+        if m is None:
+            return
         t = m.time_boot_ms / 1000.0
         if not math.isnan(self.t) and t < self.t - 1.0 and self.link is not None:
             self.link.lose("the vehicle clock went backwards (autopilot rebooted?)")
+            return
+        self.t, self.mono_at_t = t, time.monotonic()
+        self.clock.add(self.mono_at_t, t)
+        self.rel_alt = m.relative_alt / 1000.0
+        self.telemetry.set()
+        if not self.has_fix(m):
+            self.prefix_positions += 1  # the clock only: no position, no sample, no period
+            if self.fix.is_set() and self.prefix_positions == 1:
+                self.event("fix_lost", "positions without a fix are not flown on")
             return
         self.pos = geodetic_to_enu(self.cfg.ref, m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0)
         if self.lpn is not None and abs(self.lpn[0] - t) <= self.T0:
             self.vel = self.lpn[1]
         else:
             self.vel = ned_to_enu(np.array([m.vx, m.vy, m.vz]) / 100.0)
-        self.rel_alt = m.relative_alt / 1000.0
-        self.t, self.mono_at_t = t, time.monotonic()
-        self.clock.add(self.mono_at_t, t)
         self.fix.set()
         if t + 1e-6 >= self.next_tick:
             self.next_tick = max(self.next_tick + self.T0, t + 0.5 * self.T0)
             self._tick(t)
         elif self.phase in (Phase.FLOCKING, Phase.HOLD) and self.link is not None:
             c = self.cmd  # keep the setpoint stream at >= 10 Hz between control periods
+            self.link.send_velocity((float(c[0]), float(c[1]), float(c[2])))
+            self.setpoints += 1
+        if self.phase == Phase.SETUP and self.setup_cmd is not None and self.link is not None:
+            if self.climbing:  # PX4 take-off: the altitude hold's climb, in OFFBOARD
+                self.setup_cmd[2] = self.core.vertical(float(self.pos[2]))
+            c = self.setup_cmd
             self.link.send_velocity((float(c[0]), float(c[1]), float(c[2])))
             self.setpoints += 1
 
@@ -346,7 +347,7 @@ class Agent:
         self._leader_info(t, obs)
         flying = self.phase in (Phase.FLOCKING, Phase.HOLD)
         if flying:
-            self._failsafe(t, bool(obs.has_leader[0]))
+            failsafe.leader_watch(self, t, bool(obs.has_leader[0]))
             self._mission_gate(t)
             if self.phase == Phase.HOLD:
                 assert self.hold is not None
@@ -362,11 +363,8 @@ class Agent:
             if self.link is not None:
                 self.link.send_velocity((float(cmd[0]), float(cmd[1]), float(cmd[2])))
                 self.setpoints += 1
-            if (
-                self.cfg.duration_s is not None
-                and self.t_mission is not None
-                and t - self.t_mission >= self.cfg.duration_s
-            ):
+            end = self.mission_end()
+            if end is not None and t >= end and not self.done.is_set():
                 self.reason = "mission time over"
                 self.done.set()
         speed = float(np.hypot(self.vel[0], self.vel[1]))
@@ -391,11 +389,23 @@ class Agent:
                 "vy": float(self.vel[1]),
                 "vz": float(self.vel[2]),
                 "phase": self.phase.name,
-                "mode": v.mode_name(self.link.mode) if self.link else "-",
+                "mode": self.link.mode_name() if self.link else "-",
                 "leader_age": self.leader_age,
             }
         )
         self._write_status()
+
+    def mission_end(self) -> float | None:
+        """Vehicle time at which this agent ends its flight: ``--duration`` after the mission
+        start, or, if it never heard the mission start, after its own flocking start plus
+        ``--start-timeout`` (so that every agent is bounded)."""
+        if self.cfg.duration_s is None:
+            return None
+        if self.t_mission is not None:
+            return self.t_mission + self.cfg.duration_s
+        if self.t_flocking is not None:
+            return self.t_flocking + self.cfg.start_timeout_s + self.cfg.duration_s
+        return None
 
     def _leader_info(self, t: float, obs: Any) -> None:
         if self.core.is_root or not self.core.heard_leader:
@@ -404,22 +414,6 @@ class Agent:
         self.leader_age = float(t - self.core.kn.leader_stamp[self.i])
         q_l, _ = predict_leader(obs)
         self.d_leader = float(np.linalg.norm(self.pos - q_l[0])) if obs.has_leader[0] else None
-
-    def _failsafe(self, t: float, leader_known: bool) -> None:
-        if self.core.is_root:
-            return
-        if not leader_known and self.phase == Phase.FLOCKING:
-            self.phase, self.hold = Phase.HOLD, self.pos.copy()
-            if self.core.heard_leader:
-                self.reason = f"leader {self.h.ids[self.core.leader]} silent"
-                age = self.leader_age if self.leader_age is not None else math.inf
-                self.event("leader_silent", f"{self.reason} for {age:.1f} s: holding position")
-            else:
-                self.reason = "waiting for the leader"
-        elif leader_known and self.phase == Phase.HOLD:
-            if self.reason.endswith("silent"):
-                self.event("leader_back", f"leader {self.h.ids[self.core.leader]} heard again")
-            self.phase, self.hold, self.reason = Phase.FLOCKING, None, "flocking"
 
     def _mission_gate(self, t: float) -> None:
         if not self.core.is_root or self.t_mission is not None or self.t_flocking is None:
@@ -502,6 +496,11 @@ class Agent:
                 self.exit_code = EXIT_SETUP_FAILED
                 self.reason = f"set-up failed: {exc}"
                 self.event("setup_failed", str(exc))
+            except InputError as exc:
+                self.exit_code = EXIT_INPUT
+                self.reason = f"refused: {exc}"
+                self.event("refused", str(exc))
+                raise
             return self.exit_code
         finally:
             for sig in (signal.SIGINT, signal.SIGTERM):
@@ -509,7 +508,7 @@ class Agent:
             for task in self._tasks:
                 task.cancel()
             self.finished = True
-            self.log.write(self.counters())
+            self.log.write(agent_status.counters(self))
             self._write_status(force=True)
             self.log.close()
             if self.radio is not None:
@@ -517,30 +516,37 @@ class Agent:
             if self.link is not None:
                 await self.link.close()
 
+    def _autopilot_check(self) -> None:
+        """``--autopilot`` against the heartbeat's autopilot field."""
+        link = self.link
+        assert link is not None
+        if self.cfg.autopilot == "auto":
+            return
+        want = autopilots.get(self.cfg.autopilot)
+        if link.heartbeat_autopilot != want.mav_autopilot:
+            seen = autopilots.detect(link.heartbeat_autopilot).name
+            raise InputError(
+                "--autopilot",
+                f"{self.cfg.autopilot} asked, but the vehicle's heartbeat says {seen} "
+                f"(autopilot {link.heartbeat_autopilot})",
+            )
+
     async def _fly(self) -> int:
         cfg, link = self.cfg, self.link
         assert link is not None
         await link.wait_heartbeat(cfg.connect_timeout_s)
+        self._autopilot_check()
         self.event(
-            "link_up", f"{cfg.mavlink}, system {link.target_system}, mode {v.mode_name(link.mode)}"
+            "link_up",
+            f"{cfg.mavlink}, {link.flavour.name} (autopilot {link.heartbeat_autopilot}), "
+            f"system {link.target_system}, mode {link.mode_name()}",
         )
         link.on("GLOBAL_POSITION_INT", self._on_gpi)
         link.on("LOCAL_POSITION_NED", self._on_lpn)
-        self.reason = "requesting telemetry"
-        interval = min(self.T0, 0.1)
-        for _ in range(5):
-            await link.request_interval(MSG_GPI, interval)
-            await link.request_interval(MSG_LPN, interval)
-            task: asyncio.Future[Any] = asyncio.ensure_future(self.fix.wait())
-            try:
-                await asyncio.wait([task, link.lost], timeout=2.0)
-            finally:
-                task.cancel()
-            if self.fix.is_set() or link.lost.done():
-                break
-        if not self.fix.is_set():
-            raise v.SetupError("the vehicle sends no GLOBAL_POSITION_INT")
-        setup = asyncio.ensure_future(self._setup())
+        await launch.request_telemetry(self, min(self.T0, 0.1))
+        self.reason = "reading the vehicle's limits"
+        await launch.check_limits(self)
+        setup = asyncio.ensure_future(launch.setup(self))
         stop = asyncio.ensure_future(self.stop.wait())
         try:
             await asyncio.wait([setup, stop], return_when="FIRST_COMPLETED")
@@ -554,50 +560,37 @@ class Agent:
         setup.result()  # raises SetupError / LinkLostError
         self.t_flocking = self.t
         self.phase, self.reason = Phase.FLOCKING, "flocking"
+        self.setup_cmd, self.climbing = None, False
         self.core.start_protocol(self.t, float(np.hypot(self.vel[0], self.vel[1])))
         self.event("flocking", f"at {self.pos[2]:.1f} m")
+        if link.flavour.name == "px4":
+            self._tasks.append(asyncio.get_running_loop().create_task(launch.watch_offboard(self)))
         await self._wait_any(self.stop, self.done)
         return await self._finish(airborne=True)
-
-    async def _setup(self) -> None:
-        link = self.link
-        assert link is not None
-        self.reason = "GUIDED"
-        await link.set_mode(v.GUIDED)
-        self.event("mode", "GUIDED")
-        self.reason = "arming"
-        attempts = await link.arm(
-            self.cfg.arm_timeout_s, log=lambda s: self.event("arming_refused", s)
-        )
-        self.event("armed", f"after {attempts} attempt(s)")
-        alt = self.core.z_ref
-        self.reason = f"taking off to {alt:.1f} m"
-        await link.takeoff(alt)
-        self.event("takeoff", f"to {alt:.1f} m")
-        while self.rel_alt < alt - 0.5:
-            if not link.armed:
-                raise v.SetupError("the vehicle disarmed during take-off")
-            await link.next_heartbeat(5.0)
 
     async def _finish(self, airborne: bool) -> int:
         """Land (or hand over) and wait for the vehicle to disarm."""
         link = self.link
         assert link is not None
         self.phase = Phase.LANDING
-        self.ping_final = self._ping_summary()  # PingAll runs during the mission only
-        if not airborne or self.cfg.on_stop == "none":
+        self.ping_final = agent_status.ping_summary(self)  # PingAll runs during the mission only
+        orphan = self.reason.endswith("no successor")
+        if not airborne or (self.cfg.on_stop == "none" and not orphan):
             self.event("stopped", self.reason)
+            await launch.restore_limits(self)
             return EXIT_OK
-        if self.cfg.on_stop == "loiter":
-            await link.set_mode(v.LOITER)
-            self.event("loiter", f"{self.reason}: control handed over in LOITER")
+        if self.cfg.on_stop == "loiter" and not orphan:
+            hold = link.flavour.hold
+            await link.set_mode(hold)
+            self.event("loiter", f"{self.reason}: control handed over in {link.mode_name(hold)}")
             return EXIT_OK
         self.event("landing", self.reason)
-        await link.set_mode(v.LAND)
+        await link.land()
         deadline = time.monotonic() + self.cfg.land_timeout_s
         while link.armed and time.monotonic() < deadline:
             await link.next_heartbeat(2.0)
         self.event("landed" if not link.armed else "land_timeout", f"at {self.pos[2]:.1f} m")
+        await launch.restore_limits(self)
         return EXIT_OK
 
 
