@@ -46,12 +46,10 @@ UNEVEN = [
         ]
     )
     + "]",
-    "swarm.shape=null",
 ]
 
 # B1 starts 95 m from its leader B, beyond the root's cluster: it must fly through A1..A3
 CROSSING = [
-    "swarm.shape=null",
     "swarm.uav=[{id='A',layer=1},{id='B',layer=1,follows='A',position_m=[0,45]},"
     "{id='A1',layer=2,follows='A',position_m=[-8,-20]},"
     "{id='A2',layer=2,follows='A',position_m=[0,-20]},"
@@ -100,10 +98,10 @@ CASES: list[tuple[str, str, list[str]]] = [
         ["swarm.shape=[2,3,2,3]", "wind.mean_mps=0", "wind.gust_sigma_mps=0"],
     ),
     ("uneven tree waypoints", "line", [*UNEVEN, "trajectory.kind=waypoints", WAYPOINTS]),
-    ("size 200 circle", "circle", ["swarm.shape=null", "swarm.size=200"]),
+    ("size 200 circle", "circle", ["swarm.size=200"]),
     ("crossing clusters", "line", CROSSING),
     ("crossing clusters, ideal", "line", [*CROSSING, "sensing.mode=ideal"]),
-    ("size 1000 line", "line", ["swarm.shape=null", "swarm.size=1000", "pingall.enabled=false"]),
+    ("size 1000 line", "line", ["swarm.size=1000", "pingall.enabled=false"]),
 ]
 QUICK_S = 60.0
 

@@ -24,6 +24,10 @@ class InputError(ValueError):
         self.reason = reason
         super().__init__(f"{field}: {reason}" if field else reason)
 
+    def __reduce__(self) -> tuple[type[InputError], tuple[str, str]]:
+        # picklable, so that a worker process (pool, Dask) hands it back as it was raised
+        return (type(self), (self.field, self.reason))
+
 
 def positive_int(text: str) -> int:
     """An argparse ``type``: a whole number >= 1 (argparse reports the error as one line)."""
