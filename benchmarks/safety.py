@@ -19,6 +19,7 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from simfc import scenario as sc
+from simfc.errors import InputError
 from simfc.simulation import simulate_many
 
 WAYPOINTS = "trajectory.waypoints_m=[[0,0],[300,0],[300,300],[0,300],[0,60]]"
@@ -113,9 +114,12 @@ def run_case(args: tuple[str, str, list[str], list[int], float | None, str]) -> 
         extra += ["network.channel.channel_plan=per-cluster", "network.tick_spread_s=0"]
     if duration is not None:
         extra.append(f"scenario.duration_s={duration}")
-    scs = [sc.load(base, [*overrides, *extra, f"scenario.seed={s}"]) for s in seeds]
     t0 = time.perf_counter()
-    results = simulate_many(scs)
+    try:
+        scs = [sc.load(base, [*overrides, *extra, f"scenario.seed={s}"]) for s in seeds]
+        results = simulate_many(scs)
+    except InputError as exc:  # a swarm the start formation cannot hold is refused
+        return {"case": name, "refused": str(exc)}
     wall = time.perf_counter() - t0
     coll = sum(r.metrics["collisions"] for r in results)
     seps = [r.metrics["min_separation"] for r in results if r.metrics["min_separation"] is not None]
@@ -161,6 +165,9 @@ def main() -> None:
     total = 0
     with ProcessPoolExecutor(a.workers) as pool:
         for r in pool.map(run_case, jobs):
+            if "refused" in r:
+                print(f"{r['case']:28s} refused: {r['refused']}", flush=True)
+                continue
             total += r["collisions"]
             ok = r["collisions"] == 0 and r["outside"] <= 0.01
             print(

@@ -54,7 +54,7 @@ def test_generated_start_formations_are_inside_the_annulus(
         assert exc.field == "swarm" and "r2_m" in str(exc) and "\n" not in str(exc)
 
 
-@pytest.mark.parametrize("n", [5, 9, 10, 30, 100, 200, 1000])
+@pytest.mark.parametrize("n", [5, 9, 10, 30, 100, 200])
 def test_a_size_alone_gives_a_hierarchy_that_fits(n: int) -> None:
     section = SwarmSection(size=n)
     check_formation(section, FlockingSection())
@@ -130,3 +130,12 @@ def test_neighbour_scopes() -> None:
     assert not hears_beacon(h, chan, "siblings", "siblings", a, b)[0]
     chan_cluster = np.where(h.layer == 1, 1, 36 + 4 * h.parent)
     assert not hears_beacon(h, chan_cluster, "siblings", "layer", a, b)[0]
+
+
+def test_a_size_too_big_for_the_layout_is_refused_in_one_line() -> None:
+    """1,000 UAVs at r2 = 70 m: with clusters apart no tree fits, and interleaved ones would put
+    more than ``per_layer_max_uavs`` on one layer's channel (or do not fit the greedy layout)."""
+    with pytest.raises(InputError) as err:
+        build_hierarchy(SwarmSection(size=1000), FlockingSection())
+    text = str(err.value)
+    assert err.value.field == "swarm.size" and "per_layer_max_uavs" in text and "\n" not in text

@@ -165,7 +165,6 @@ def place(
         ({"shape": [3, 2, 2, 2]}, "siblings"),
         # too big to lay out with clusters apart inside r2 = 70 m: interleaved (layer scheme)
         ({"size": 200}, "layer"),
-        ({"size": 1000}, "layer"),
         ({"shape": [5, 6, 6]}, "layer"),
         ({"shape": [3, 2, 2]}, "layer"),
     ],

@@ -123,7 +123,7 @@ def _load_simulation(d: Path) -> RunData:
     from simfc.swarm import build_hierarchy
 
     sc = scn.load(str(d / "scenario.toml"))
-    h = build_hierarchy(sc.swarm, sc.flocking)
+    h = build_hierarchy(sc.swarm, sc.flocking, sc.network.channel)
     table = _read_table(d / "trajectory.parquet")
     try:
         metrics = json.loads((d / "metrics.json").read_text())
@@ -167,7 +167,7 @@ def _load_flight(d: Path) -> RunData:
 
     flight = read_flight(d)
     sc = flight.scenario
-    h = build_hierarchy(sc.swarm, sc.flocking)
+    h = build_hierarchy(sc.swarm, sc.flocking, sc.network.channel)
     _, end = mission_window(flight)
     t = field_grid(end, sc.timing.T0_s)
     pos, vel, _ = resample(flight, t)

@@ -28,7 +28,7 @@ from simfc.formation import (
     min_layer_gap,
     tree_offsets,
 )
-from simfc.scenario import FlockingSection, SwarmSection
+from simfc.scenario import ChannelSection, FlockingSection, SwarmSection
 from simfc.separation import threat_radius
 
 FloatArray = NDArray[np.float64]
@@ -201,7 +201,9 @@ MAX_BRANCHING = 8  # followers per leader in a hierarchy chosen from swarm.size 
 MAX_DEPTH = 8
 
 
-def auto_shape(size: int, env: Envelope, layer_step_m: float, interleave: bool) -> list[int]:
+def auto_shape(
+    size: int, env: Envelope, layer_step_m: float, interleave: bool, max_layer_uavs: int = 0
+) -> list[int]:
     """A hierarchy for ``size`` UAVs, as a shape whose tree is cut to ``size``.
 
     For each depth from 2 up, the most even shape (backbone and followers per leader, at most
@@ -234,15 +236,26 @@ def auto_shape(size: int, env: Envelope, layer_step_m: float, interleave: bool) 
         return shape
     if interleave:
         for shape, par, lay, z, ids_ in trees:
+            # interleaved clusters must hear each other: one channel per layer, so no layer
+            # below the backbone may hold more UAVs than one channel carries (0: no limit)
+            if max_layer_uavs and np.bincount(lay)[2:].max(initial=0) > max_layer_uavs:
+                continue
             try:
                 interleaved_positions(par, lay, z, 0, env, ids_)
             except InputError:
                 continue
             return shape
+    shared = (
+        f", with interleaved clusters at most {max_layer_uavs} UAVs per layer (the channel a "
+        "layer shares: network.channel.per_layer_max_uavs)"
+        if interleave and max_layer_uavs
+        else ""
+    )
     raise InputError(
         "swarm.size",
         f"no hierarchy of up to {MAX_DEPTH} layers with up to {MAX_BRANCHING} followers per "
-        f"leader fits {size} UAVs inside [r1, r2] (raise flocking.r2_m or lower flocking.r1_m)",
+        f"leader fits {size} UAVs inside [r1, r2]{shared} (raise flocking.r2_m or lower "
+        "flocking.r1_m, or give swarm.shape)",
     )
 
 
@@ -254,11 +267,16 @@ def _cut(
     return ids[:size], parent[:size], layer[:size]
 
 
-def build_hierarchy(section: SwarmSection, flocking: FlockingSection | None = None) -> Hierarchy:
+def build_hierarchy(
+    section: SwarmSection,
+    flocking: FlockingSection | None = None,
+    channel: ChannelSection | None = None,
+) -> Hierarchy:
     """The hierarchy a ``[swarm]`` section describes (checked).
 
     ``size`` alone (no ``backbone``) chooses the hierarchy (:func:`auto_shape`) for the radii
-    of ``flocking`` (the defaults when None).
+    of ``flocking`` and the channel plan of ``channel`` (the defaults when None): clusters
+    interleave only where one channel per layer can carry them.
 
     Raises:
         InputError: unknown leader, a cycle, no root or two roots, a follower above its leader.
@@ -268,7 +286,10 @@ def build_hierarchy(section: SwarmSection, flocking: FlockingSection | None = No
     elif section.size is not None and section.backbone is None:
         f = flocking if flocking is not None else FlockingSection()
         env = Envelope.of(f.r1_m, f.r2_m, threat_radius(f))
-        shape = auto_shape(section.size, env, section.layer_step_m, f.threat_scope == "layer")
+        c = channel if channel is not None else ChannelSection()
+        interleave = f.threat_scope == "layer" and c.channel_plan != "per-cluster"
+        limit = c.per_layer_max_uavs if c.channel_plan == "auto" else 0
+        shape = auto_shape(section.size, env, section.layer_step_m, interleave, limit)
         ids, parent, layer = _cut(*_from_shape(shape), section.size)
     elif section.size is not None:
         ids, parent, layer = _from_size(section.size, section.backbone or 1)

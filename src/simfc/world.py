@@ -74,7 +74,7 @@ def build_world(scenario: Scenario) -> World:
     tr = traj.build(scenario.trajectory)
     check_track_speed(scenario, tr)
     check_memory(scenario)  # before the hierarchy: a swarm too big for memory fails here
-    h = build_hierarchy(scenario.swarm, scenario.flocking)
+    h = build_hierarchy(scenario.swarm, scenario.flocking, scenario.network.channel)
     duration = run_duration_s(scenario, tr)
     alt = layer_altitudes(scenario.swarm, h.depth)
     return World(

@@ -354,7 +354,7 @@ def separation_line(overrides: list[str]) -> str:
 
     s = scn.load("line", overrides)
     f = s.flocking
-    plan = plan_of(s.network.channel, build_hierarchy(s.swarm, f))
+    plan = plan_of(s.network.channel, build_hierarchy(s.swarm, f, s.network.channel))
     if f.threat_scope == "siblings":
         return (
             f"Separation: the paper's scheme (siblings only, threat radius {threat_radius(f):g} "

@@ -458,7 +458,9 @@ def _batches(todo: list[RunItem], batch_size: int, workers: int) -> list[list[in
     def cost(task: list[int]) -> int:
         return sum(
             steps(todo[i].scenario)
-            * build_hierarchy(todo[i].scenario.swarm, todo[i].scenario.flocking).n
+            * build_hierarchy(
+                todo[i].scenario.swarm, todo[i].scenario.flocking, todo[i].scenario.network.channel
+            ).n
             for i in task
         )
 

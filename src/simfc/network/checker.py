@@ -72,7 +72,7 @@ def _traffic(
 
 def _run(name: str, overrides: Sequence[str], seed: int) -> tuple[list[Any], dict[str, Any], int]:
     scenario = sc.load("line", list(overrides))
-    h = build_hierarchy(scenario.swarm)
+    h = build_hierarchy(scenario.swarm, scenario.flocking, scenario.network.channel)
     rng = np.random.default_rng(seed)
     pos0 = initial_positions(scenario.swarm, h, np.zeros(2), 0.0, scenario.flocking.r1_m, rng)
     net = get(name)(scenario, h, np.random.default_rng(seed + 100))
