@@ -41,6 +41,7 @@ from pydantic import BaseModel
 
 from simfc import cli
 from simfc import scenario as sc
+from simfc.outdir import REPLAY_FILES
 from simfc.results import RUN_FILES
 
 BASE: dict[str, Any] = {
@@ -187,7 +188,7 @@ def check_outcome(code: int, err: str, folder: Path, out: Path, before: dict[str
         return
     assert code == 0, err
     assert err.strip() == "", err
-    assert sorted(p.name for p in out.iterdir()) == sorted(RUN_FILES)
+    assert sorted(p.name for p in out.iterdir()) == sorted((*RUN_FILES, *REPLAY_FILES))
     check_metrics((out / "metrics.json").read_text())
     leftovers = [p.name for p in out.parent.iterdir() if p.name.endswith(".tmp")]
     assert leftovers == []

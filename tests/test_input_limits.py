@@ -480,7 +480,7 @@ def test_a_plotted_run_folder_can_be_rerun_and_keeps_its_figures(here: Path) -> 
     assert cli.main(["run", "s.toml", "--out", "o", "--quiet"]) == 0
     assert (here / "o" / "snapshots.png").read_bytes() == b"png"  # not deleted, not renamed
     assert sorted(p.name for p in (here / "o").iterdir()) == sorted(
-        [*results.RUN_FILES, "animation.gif", "snapshots.png"]
+        [*results.RUN_FILES, *outdir.REPLAY_FILES, "animation.gif", "snapshots.png"]
     )
 
 
