@@ -6,9 +6,12 @@ from messages), the ``channel`` network backend, PingAll off as in the other RL 
 (``pingall.enabled=false``; ``--pingall`` keeps the scenario's). The swarms step as one batch
 (:class:`simfc.envs.FlockVectorEnv`, :class:`simfc.envs.BroadcastVectorEnv`); the actions are
 random (flocking: the SIMFC command plus a residual of up to 1 m/s; broadcast: each leader sends
-with probability 0.1). Time is the step loop alone, after a warm-up (reset excluded); best of
-``--repeats``. numpy is pinned to one thread (one core); on a shared, busy machine
-``--clock cpu`` (process CPU time) is the fairer one-core figure.
+with probability 0.1). Time is the step loop alone over the whole 60 s episode after a warm-up
+of 3 steps (reset and the final step, which writes the metrics, excluded; ``--steps`` times a
+shorter window: the first seconds of an episode are cheaper, fewer messages are in flight, and
+step 3-23 alone reads about 20 % faster than the episode); best of ``--repeats``. numpy is
+pinned to one thread (one core); on a shared, busy machine ``--clock cpu`` (process CPU time)
+is the fairer one-core figure.
 
 Rates: ``agent-steps/s`` = swarms x agents x steps / s (agents: 8 followers per swarm, or one
 broadcast decision-maker per swarm), ``UAV-steps/s`` = swarms x 9 x steps / s.
@@ -65,9 +68,11 @@ def time_env(env, steps: int, warmup: int, act, repeats: int) -> tuple[float, fl
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--swarms", type=int, nargs="+", default=[64, 1024])
-    parser.add_argument("--steps", type=int, default=None, help="timed steps (default 50/20)")
+    parser.add_argument(
+        "--steps", type=int, default=None, help="timed steps (default: the rest of the episode)"
+    )
     parser.add_argument("--repeats", type=int, default=2)
-    parser.add_argument("--quick", action="store_true", help="10 timed steps, one repeat")
+    parser.add_argument("--quick", action="store_true", help="20 timed steps, one repeat")
     parser.add_argument("--pingall", action="store_true", help="keep PingAll on")
     parser.add_argument("--env", choices=["flock", "broadcast", "both"], default="both")
     parser.add_argument(
@@ -85,7 +90,6 @@ def main(argv: list[str] | None = None) -> int:
     kinds = ["flock", "broadcast"] if args.env == "both" else [args.env]
     for kind in kinds:
         for R in args.swarms:
-            steps = args.steps or (10 if args.quick else (50 if R <= 256 else 20))
             repeats = 1 if args.quick else args.repeats
             if kind == "flock":
                 env = FlockVectorEnv(R, "line", overrides, residual=True)
@@ -100,6 +104,8 @@ def main(argv: list[str] | None = None) -> int:
                 def act(env=env):
                     return (rng.random(env.action_space.shape) < 0.1).astype(np.int8)
 
+            episode = env.core.episodes.steps
+            steps = args.steps or (20 if args.quick else episode - 3 - 1)
             wall, cpu = time_env(env, steps, 3, act, repeats)
             clock = cpu if args.clock == "cpu" else wall
             rate = R * agents * steps / clock

@@ -96,11 +96,14 @@ def test_zero_correlation_draws_what_it_always_drew() -> None:
     )
 
 
-@pytest.mark.parametrize("same", [True, False])
-def test_a_batch_of_gusts_steps_as_each_run_alone(same: bool) -> None:
-    """step_gusts_many is step_gusts of each run with its own generator, bit for bit (one wind
-    for all runs, or each run its own, a calm one among them)."""
-    if same:
+@pytest.mark.parametrize("same", [True, False, "correlated"])
+def test_a_batch_of_gusts_steps_as_each_run_alone(same: bool | str) -> None:
+    """GustSteps (the batched loop's gusts, drawn ahead in blocks) is step_gusts of each run
+    with its own generator, bit for bit (one wind for all runs, or each run its own, a calm one
+    and a correlated one among them), past the end of a block."""
+    if same == "correlated":
+        secs = [WindSection(gust_sigma_mps=0.5, gust_tau_s=2.0, gust_correlation=0.6)] * 3
+    elif same:
         secs = [WindSection(gust_sigma_mps=0.5, gust_tau_s=2.0)] * 3
     else:
         secs = [
@@ -115,11 +118,13 @@ def test_a_batch_of_gusts_steps_as_each_run_alone(same: bool) -> None:
     for sec, n, r in zip(secs, sizes, batch, strict=True):
         environment.initial_gusts(sec, n, r)  # the same draws, to keep the streams in step
     gb = np.concatenate(g)
-    for _ in range(5):
+    steps = environment.GustSteps(secs, sizes, 0.1, batch)
+    assert steps.normals.block == 64
+    for _ in range(70):
         g = [
             environment.step_gusts(sec, x, 0.1, r) for sec, x, r in zip(secs, g, alone, strict=True)
         ]
-        gb = environment.step_gusts_many(secs, gb, sizes, 0.1, batch)
+        gb = steps.step(gb)
         np.testing.assert_array_equal(gb, np.concatenate(g))
-    if not same:
+    if same is False:
         assert np.all(gb[4:6] == 0.0)  # the calm run

@@ -38,9 +38,10 @@ from simfc.network.base import CONTROL_KINDS, Deliveries, MsgKind, Transmissions
 from simfc.network.propagation import BAND_2G4, BAND_5G, rss_dbm
 from simfc.network.topology import RadioTopology
 from simfc.pingall import PingAll
-from simfc.rng import stream
+from simfc.rng import DrawAhead, stream
 from simfc.scenario import Scenario
 from simfc.swarm import Hierarchy, SwarmState
+from simfc.vec import unique_ints
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -112,7 +113,9 @@ class Comms(FaultsMixin):
         self._closed = False
         self.rng_gnss = [stream(s.scenario.seed, "gnss") for s in scenarios]
         self.rng_ap = [stream(s.scenario.seed, "apbeacon") for s in scenarios]
-        self.rng_overhear = [stream(s.scenario.seed, "overhear") for s in scenarios]
+        self.rng_overhear = DrawAhead(
+            [stream(s.scenario.seed, "overhear") for s in scenarios], "normal"
+        )
         self._ap_buf: FloatArray | None = None
         self._delivered: Deliveries | None = None  # the period's deliveries (overhearing)
         self._ap_k = 0
@@ -122,6 +125,7 @@ class Comms(FaultsMixin):
                 for a, b, g in zip(self.off[:-1], self.off[1:], self.rng_gnss, strict=True)
             ]
         )
+        self._fix_normals = sensing.FixNormals.of(np.diff(self.off).tolist(), self.rng_gnss)
         self.store = MessageStore()
         lay = self.layout
         self.periods = protocol.Periods(
@@ -159,7 +163,8 @@ class Comms(FaultsMixin):
             else None
         )
         self.jitter_s = sc.network.send_jitter_s
-        self._host = [stream(s.scenario.seed, "host") for s in scenarios]
+        # the host stream gives only the departure waits: drawn ahead (the same numbers)
+        self._host = DrawAhead([stream(s.scenario.seed, "host") for s in scenarios], "random")
         # each UAV's control tick sits a fixed U[0, tick_spread_s) after the common grid
         self.tick_phase = np.concatenate(
             [
@@ -208,7 +213,7 @@ class Comms(FaultsMixin):
         sent_t = self.store.lookup(dl.msg_id, "stamp").astype(np.float64)
         # delays run from the sender's own control tick (the grid plus its clock phase)
         tick = sent_t + self.tick_phase[self.store.lookup(dl.msg_id, "src").astype(np.int64)]
-        for k in np.unique(kind).tolist():
+        for k in unique_ints(kind).tolist():
             sel = kind == k
             self._count(self.delivered, k, dl.dst[sel])
             self.delays[k].append((self.rep[dl.dst[sel]], dl.t_arrive[sel] - tick[sel]))
@@ -279,7 +284,7 @@ class Comms(FaultsMixin):
         section = self.sc.sensing.gnss
         if self.gnss.due(section, t):
             # the runs share the GNSS section and fix together, each from its own generator
-            self.gnss = self.gnss.take_fix_many(section, t, state.pos, self.off, self.rng_gnss)
+            self.gnss = self.gnss.take_fix_many(section, t, state.pos, self._fix_normals)
         return self.gnss.estimate(t, state.vel, state.pos[:, 2])
 
     def own_estimate_now(self, t: float, state: SwarmState) -> FloatArray:
@@ -421,14 +426,7 @@ class Comms(FaultsMixin):
         order = np.lexsort((t_arr, src - self.off[run], j - self.off[run], run))
         j, c, src, t_arr, run = j[order], c[order], src[order], t_arr[order], run[order]
         band = np.where(c == topo.backbone_channel, BAND_2G4, BAND_5G)
-        counts = np.bincount(run, minlength=self.R)
-        noise = np.concatenate(
-            [
-                g.standard_normal(int(k))
-                for g, k in zip(self.rng_overhear, counts, strict=True)
-                if k  # drawing nothing leaves a generator as it was
-            ]
-        )
+        noise = self.rng_overhear.take(np.bincount(run, minlength=self.R))
         self._take_link_rss(state, j, src, t_arr, band, noise, float(t_arr.max()))
 
     def _ap_noise(self, per: int) -> FloatArray:
@@ -537,7 +535,7 @@ class Comms(FaultsMixin):
             if self.jitter_s > 0:
                 wait = wait + self._departure_jitter(tx.src)
             tx = replace(tx, t_sent=tx.t_sent + wait)
-        for k in np.unique(tx.kind).tolist():
+        for k in unique_ints(tx.kind).tolist():
             rows = tx.kind[tx.rx_msg] == k
             self._count(self.offered, k, tx.rx_dst[rows])
         self.pending = self._network(t, state.pos, tx)
@@ -545,14 +543,11 @@ class Comms(FaultsMixin):
     def _departure_jitter(self, src: IntArray) -> FloatArray:
         """Each message's wait on its host, from its run's generator (in message order)."""
         if self.R == 1:
-            return self._host[0].random(len(src)) * self.jitter_s
+            return self._host.take(np.array([len(src)])) * self.jitter_s
         out = np.empty(len(src))
         run = self.rep[src]
         order = np.argsort(run, kind="stable")  # each run's messages, in message order
-        counts = np.bincount(run, minlength=self.R).tolist()
-        draws = [self._host[r].random(c) for r, c in enumerate(counts) if c]
-        if draws:
-            out[order] = np.concatenate(draws) * self.jitter_s
+        out[order] = self._host.take(np.bincount(run, minlength=self.R)) * self.jitter_s
         return out
 
     def _network(self, t: float, pos: FloatArray, tx: Transmissions) -> Deliveries:

@@ -20,6 +20,7 @@ from simfc.network.base import MsgKind, Transmissions
 from simfc.resilience import Resilience
 from simfc.scenario import Scenario
 from simfc.swarm import Hierarchy, SwarmState
+from simfc.vec import unique_ints
 
 if TYPE_CHECKING:
     from simfc import knowledge, messaging, protocol
@@ -147,7 +148,7 @@ class FaultsMixin:
             m, self.kn, t, self.el_timeout_s, fresh, self.live, self.sc.election.announce_repeats
         )
         changed.append(moved)
-        rows = np.unique(np.concatenate(changed))
+        rows = unique_ints(np.concatenate(changed))
         if len(rows) or len(hurry):
             self._rewire(t, rows, hurry)
 

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simfc.sensing import Knowledge
+from simfc.vec import unique_ints
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -249,7 +250,7 @@ def heard_elect(
         m._note(t, "rejoin", who[np.isin(who, ref[rejoin])], best[who[np.isin(who, ref[rejoin])]])
         m._note(t, "follow", who, best[who])
         _acyclic(m, before, who)
-    hurry = np.unique(dst[m.parent[src] == dst])
+    hurry = unique_ints(dst[m.parent[src] == dst])
     return who, hurry
 
 
@@ -282,7 +283,7 @@ def cluster_pairs(m: Membership, senders: IntArray) -> tuple[IntArray, IntArray]
         z = np.zeros(0, dtype=np.int64)
         return z, z
     s_all, j_all = np.concatenate(out_s), np.concatenate(out_j)
-    pair = np.unique(s_all * len(m.parent) + j_all)
+    pair = unique_ints(s_all * len(m.parent) + j_all)
     return pair // len(m.parent), pair % len(m.parent)
 
 

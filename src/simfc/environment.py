@@ -24,6 +24,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from simfc.rng import NormalBlocks
 from simfc.scenario import WindSection
 
 FloatArray = NDArray[np.float64]
@@ -62,40 +63,74 @@ def step_gusts(
     return a * gust + b * _innovations(section, gust.shape, rng)
 
 
-def step_gusts_many(
-    sections: list[WindSection],
-    gust: FloatArray,
-    sizes: list[int],
-    dt: float,
-    rngs: tuple[np.random.Generator, ...] | list[np.random.Generator],
-) -> FloatArray:
-    """:func:`step_gusts` for a batch of runs (run ``r``: ``sizes[r]`` rows of ``gust``, its
-    own section and generator): each run draws what it draws alone, and the transition is one
-    array operation (the same numbers, row by row)."""
-    first = sections[0]
-    if all(sec == first for sec in sections):  # one wind for the batch (replicas): one a, b
-        if first.gust_sigma_mps == 0.0:
+class GustSteps:
+    """:func:`step_gusts` for a batch of runs (run ``r``: ``sizes[r]`` rows of the gusts, its own
+    section and generator, ``dims`` axes), the innovations drawn ahead in blocks
+    (:class:`simfc.rng.NormalBlocks`): each run's gusts are bit for bit those it has alone, and
+    a step is a few array operations whatever the number of runs. The generators must be the
+    runs' wind streams, past their :func:`initial_gusts` and used by nothing else."""
+
+    def __init__(
+        self,
+        sections: list[WindSection],
+        sizes: list[int],
+        dt: float,
+        rngs: list[np.random.Generator] | tuple[np.random.Generator, ...],
+        dims: int = 2,
+    ) -> None:
+        n = sum(sizes)
+        a = np.ones(n)
+        b = np.zeros(n)
+        counts = []
+        ind = np.zeros((n, dims), dtype=np.int64)  # where each row's own draw sits
+        com = np.zeros((n, dims), dtype=np.int64)  # and its run's common draw (rho > 0)
+        w_com = np.zeros(n)
+        w_ind = np.ones(n)
+        start = pos = 0
+        for section, m in zip(sections, sizes, strict=True):
+            rows = slice(start, start + m)
+            start += m
+            if section.gust_sigma_mps == 0.0 or m == 0:
+                counts.append(0)
+                continue
+            ar = math.exp(-dt / section.gust_tau_s)
+            a[rows] = ar
+            b[rows] = section.gust_sigma_mps * math.sqrt(1.0 - ar * ar)
+            rho = section.gust_correlation
+            if rho != 0.0:
+                com[rows] = pos + np.arange(dims)
+                w_com[rows] = math.sqrt(rho)
+                w_ind[rows] = math.sqrt(1.0 - rho)
+                pos += dims
+            ind[rows] = pos + np.arange(m * dims).reshape(m, dims)
+            pos += m * dims
+            counts.append(m * dims + (dims if rho != 0.0 else 0))
+        self.still = b == 0.0
+        self.calm = bool(self.still.all())
+        one = len({(s.gust_sigma_mps, s.gust_tau_s) for s in sections}) == 1
+        # one wind for the batch (replicas): scalar a and b, the draws in row order
+        self.ab: tuple[float, float] | None = (float(a[0]), float(b[0])) if one else None
+        self.plain = not self.still.any() and not np.any(w_com) and one
+        self.a, self.b, self.ind, self.com, self.w_com, self.w_ind = a, b, ind, com, w_com, w_ind
+        self.normals = NormalBlocks(list(rngs), counts)
+
+    def step(self, gust: FloatArray) -> FloatArray:
+        """The gusts one ``dt`` on."""
+        if self.calm:
             return gust
-        a0 = math.exp(-dt / first.gust_tau_s)
-        b0 = first.gust_sigma_mps * math.sqrt(1.0 - a0 * a0)
-        draws = [
-            _innovations(first, (n, gust.shape[1]), g) for n, g in zip(sizes, rngs, strict=True)
-        ]
-        return a0 * gust + b0 * np.concatenate(draws)
-    a = np.ones(len(gust))
-    b = np.zeros(len(gust))
-    xi = np.zeros_like(gust)
-    still = np.zeros(len(gust), dtype=bool)
-    start = 0
-    for section, n, rng in zip(sections, sizes, rngs, strict=True):
-        rows = slice(start, start + n)
-        start += n
-        if section.gust_sigma_mps == 0.0:
-            still[rows] = True
-            continue
-        ar = math.exp(-dt / section.gust_tau_s)
-        a[rows] = ar
-        b[rows] = section.gust_sigma_mps * math.sqrt(1.0 - ar * ar)
-        xi[rows] = _innovations(section, (n, gust.shape[1]), rng)
-    out = a[:, None] * gust + b[:, None] * xi
-    return np.where(still[:, None], gust, out)
+        v = self.normals.next()
+        if self.plain:
+            assert self.ab is not None
+            a0, b0 = self.ab
+            return a0 * gust + b0 * v.reshape(gust.shape)
+        xi = v[self.ind]
+        if np.any(self.w_com):
+            corr = self.w_com > 0.0
+            xi[corr] = (
+                self.w_com[corr, None] * v[self.com[corr]] + self.w_ind[corr, None] * xi[corr]
+            )
+        if self.ab is not None and not self.still.any():
+            a0, b0 = self.ab
+            return a0 * gust + b0 * xi
+        out = self.a[:, None] * gust + self.b[:, None] * xi
+        return np.where(self.still[:, None], gust, out)

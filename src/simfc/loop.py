@@ -145,7 +145,7 @@ class Carry:
         neighbors, near: the neighbour list and its pairs closer than the cutoff.
         comms: knowledge, protocol timers, network backend and PingAll of every run.
         recorder: distances, collisions and samples of every run.
-        wind_rngs: each run's wind generator.
+        gusts: every run's gust process (its wind generator, drawn ahead in blocks).
     """
 
     k: int
@@ -156,7 +156,7 @@ class Carry:
     near: NearPairs
     comms: Comms
     recorder: Recorder
-    wind_rngs: tuple[np.random.Generator, ...]
+    gusts: environment.GustSteps
 
 
 def _read_only(a: NDArray[Any]) -> NDArray[Any]:
@@ -253,7 +253,9 @@ def init(
         near=NearPairs.of(state, nl),
         comms=Comms([w.scenario for w in worlds], hs, spec, state),
         recorder=Recorder(hs, p.r1, p.r2, T0, sc0.metrics),
-        wind_rngs=wind_rngs,
+        gusts=environment.GustSteps(
+            [w.scenario.wind for w in worlds], layout.sizes.tolist(), T0, wind_rngs, gust.shape[1]
+        ),
     )
     _notify(sim, carry, None, None)
     return sim, carry
@@ -261,12 +263,7 @@ def init(
 
 def _gusts(sim: Sim, carry: Carry) -> FloatArray:
     """Environment: every run's gusts one period on, each from its own generator."""
-    T0, rngs = sim.T0, carry.wind_rngs
-    if sim.layout.R == 1:
-        return environment.step_gusts(sim.scenario.wind, carry.gust, T0, rngs[0])
-    return environment.step_gusts_many(
-        [w.scenario.wind for w in sim.worlds], carry.gust, sim.layout.sizes.tolist(), T0, rngs
-    )
+    return carry.gusts.step(carry.gust)
 
 
 def _fly(sim: Sim, carry: Carry, cmd: FloatArray, gust: FloatArray) -> SwarmState:

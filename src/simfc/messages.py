@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from simfc.network.base import MsgKind, Transmissions
 from simfc.network.topology import RadioTopology
+from simfc.vec import unique_ints
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -63,7 +64,7 @@ class MessageStore:
             raise KeyError("message id older than the store's horizon")
         sample = self._cols[0][name]
         out = np.empty((len(ids), *sample.shape[1:]), dtype=sample.dtype)
-        for c in np.unique(chunk):
+        for c in unique_ints(chunk):
             sel = chunk == c
             out[sel] = self._cols[c][name][ids[sel] - starts[c]]
         return out

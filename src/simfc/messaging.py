@@ -31,6 +31,7 @@ from simfc.network.topology import RadioTopology
 from simfc.protocol import Periods, ProtocolState
 from simfc.scenario import ProtocolSection
 from simfc.swarm import Hierarchy
+from simfc.vec import unique_ints
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -226,7 +227,7 @@ class Algorithm2:
                 if np.any(here):
                     out.append(
                         Addressed(
-                            MsgKind.LOCATION, True, False, si[here], sj[here], np.unique(si[here])
+                            MsgKind.LOCATION, True, False, si[here], sj[here], unique_ints(si[here])
                         )
                     )
                 si, sj = si[~here], sj[~here]

@@ -22,7 +22,7 @@ from simfc.batch import BatchLayout
 from simfc.neighbors import nearest_distance
 from simfc.scenario import MetricsSection
 from simfc.swarm import Hierarchy, SwarmState
-from simfc.vec import norm_rows
+from simfc.vec import norm_rows, unique_ints
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -138,7 +138,7 @@ class Recorder:
         a, b = int(self.offsets[r]), int(self.offsets[r + 1])
         pa, pb = int(self.pair_offsets[r]), int(self.pair_offsets[r + 1])
         keys = (
-            np.unique(np.concatenate(self.collision_keys))
+            unique_ints(np.concatenate(self.collision_keys))
             if self.collision_keys
             else np.zeros(0, dtype=np.int64)
         )

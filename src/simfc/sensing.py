@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from simfc.controllers.base import Observation
 from simfc.network.propagation import BAND_2G4, BAND_5G, distance_m, rss_dbm
+from simfc.rng import NormalBlocks
 from simfc.scenario import GnssSection, RssSection, SensingSection
 from simfc.separation import closest_approach
 from simfc.swarm import SwarmState
@@ -87,6 +88,32 @@ def ideal_observation(
 
 
 @dataclass(frozen=True)
+class FixNormals:
+    """The normal draws of a batch's GNSS fixes, drawn ahead in blocks: per fix, run ``r``
+    draws its bias innovations ``(n_r, 2)`` then its noise ``(n_r, 2)`` from its own generator,
+    as :meth:`Gnss.take_fix` does alone; ``bias`` and ``noise`` index them in a block's row."""
+
+    blocks: NormalBlocks
+    bias: IntArray  # (n, 2)
+    noise: IntArray  # (n, 2)
+
+    @classmethod
+    def of(cls, sizes: list[int], rngs: list[np.random.Generator]) -> FixNormals:
+        """For runs of ``sizes`` UAVs, each with its GNSS stream past :meth:`Gnss.start`."""
+        bias, noise = [], []
+        pos = 0
+        for m in sizes:
+            bias.append(pos + np.arange(2 * m).reshape(m, 2))
+            noise.append(pos + 2 * m + np.arange(2 * m).reshape(m, 2))
+            pos += 4 * m
+        return cls(
+            blocks=NormalBlocks(rngs, [4 * m for m in sizes]),
+            bias=np.concatenate(bias),
+            noise=np.concatenate(noise),
+        )
+
+
+@dataclass(frozen=True)
 class Gnss:
     """GNSS receivers of all UAVs.
 
@@ -124,19 +151,15 @@ class Gnss:
         section: GnssSection,
         t: float,
         pos: FloatArray,
-        off: IntArray,
-        rngs: list[np.random.Generator],
+        normals: FixNormals,
     ) -> Gnss:
-        """:meth:`take_fix` for a batch of runs (run ``r``: rows ``off[r]:off[r + 1]``, its own
-        generator): each run draws what it draws alone, the rest is one array operation."""
+        """:meth:`take_fix` for a batch of runs, each run's draws from its own generator drawn
+        ahead (``normals``): each run's fixes are those it has alone, and
+        a fix is one array operation whatever the number of runs."""
         dt = t - self.t_fix if np.isfinite(self.t_fix) else 0.0
         a = float(np.exp(-dt / section.bias_tau_s))
-        xb = np.empty_like(self.bias)
-        xn = np.empty_like(self.bias)
-        for r, rng in enumerate(rngs):
-            rows = slice(int(off[r]), int(off[r + 1]))
-            xb[rows] = rng.standard_normal(xb[rows].shape)
-            xn[rows] = rng.standard_normal(xn[rows].shape)
+        v = normals.blocks.next()
+        xb, xn = v[normals.bias], v[normals.noise]
         bias = a * self.bias + section.bias_sigma_m * np.sqrt(1.0 - a * a) * xb
         fix = pos.copy()
         fix[:, :2] += bias + section.noise_sigma_m * xn

@@ -87,15 +87,12 @@ def arc(
         Positions ``(n, 2)`` and velocities ``(n, 2)`` after ``tau``.
     """
     phi = heading + omega * tau
-    vel = np.stack([speed * np.cos(phi), speed * np.sin(phi)], axis=-1)
+    c_phi, s_phi, c_h, s_h = np.cos(phi), np.sin(phi), np.cos(heading), np.sin(heading)
+    vel = np.stack([speed * c_phi, speed * s_phi], axis=-1)
     turn = np.abs(omega * tau) > 1e-9
     safe_w = np.where(turn, omega, 1.0)
-    dx = np.where(
-        turn, speed * (np.sin(phi) - np.sin(heading)) / safe_w, speed * tau * np.cos(heading)
-    )
-    dy = np.where(
-        turn, speed * (np.cos(heading) - np.cos(phi)) / safe_w, speed * tau * np.sin(heading)
-    )
+    dx = np.where(turn, speed * (s_phi - s_h) / safe_w, speed * tau * c_h)
+    dy = np.where(turn, speed * (c_h - c_phi) / safe_w, speed * tau * s_h)
     return p0 + np.stack([dx, dy], axis=-1), vel
 
 

@@ -25,3 +25,18 @@ def dot_rows(a: FloatArray, b: FloatArray) -> FloatArray:
 def norm_rows(a: FloatArray) -> FloatArray:
     """Row-wise Euclidean norms of an ``(n, k)`` array, ``(n,)``."""
     return np.sqrt(dot_rows(a, a))
+
+
+def unique_ints(a: NDArray[np.int64]) -> NDArray[np.int64]:
+    """The sorted distinct values of an integer array: ``np.unique(a)``, by sort and mask.
+
+    numpy 2's ``np.unique`` of an integer array without ``return_*`` goes through a hash table
+    and then sorts: 5-20x slower than a sort (0.7 ms against 0.04 ms for 12,000 values here);
+    the simulator calls it on every step."""
+    s: NDArray[np.int64] = np.sort(np.ravel(a))
+    if len(s) < 2:
+        return s
+    keep = np.empty(len(s), dtype=bool)
+    keep[0] = True
+    np.not_equal(s[1:], s[:-1], out=keep[1:])
+    return s[keep]

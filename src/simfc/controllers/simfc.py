@@ -34,11 +34,22 @@ def predict_leader(obs: Observation) -> tuple[FloatArray, FloatArray]:
     """Eq. (9): the leader's position and velocity now, from its last known state.
 
     The speed ``|v_L0|`` and heading ``theta_0`` are the horizontal ones of the known velocity;
-    the vertical velocity is kept. Returns ``(q_L, v_L)``, both ``(n, 3)``.
+    the vertical velocity is kept. Returns ``(q_L, v_L)``, both ``(n, 3)``, read-only:
+    computed once per Observation (the controller and, say, an RL env's features share it).
     """
+    memo: tuple[FloatArray, FloatArray] | None = obs.__dict__.get("_predicted_leader")
+    if memo is None:
+        memo = _predict_leader(obs)
+        for a in memo:
+            a.flags.writeable = False
+        object.__setattr__(obs, "_predicted_leader", memo)  # a frozen dataclass's cache
+    return memo
+
+
+def _predict_leader(obs: Observation) -> tuple[FloatArray, FloatArray]:
     age = obs.leader_age
     if not np.any(age):
-        return obs.leader_pos, obs.leader_vel  # nothing to predict across
+        return obs.leader_pos.copy(), obs.leader_vel.copy()  # nothing to predict across
     v0 = obs.leader_vel
     speed = np.hypot(v0[:, 0], v0[:, 1])
     heading = np.arctan2(v0[:, 1], v0[:, 0])

@@ -155,24 +155,25 @@ class FlockCore:
 
     def features(self, obs: Observation, base: FloatArray) -> FloatArray:
         """Every agent's observation ``(R, A, D)`` from the Observation and base commands."""
-        rows = self.rows
         qL, vL = predict_leader(obs)
-        known = obs.has_leader[rows]
-        out = np.zeros((len(rows), self.dim))
-        out[:, 0:3] = np.where(known[:, None], qL[rows] - obs.pos[rows], 0.0)
-        out[:, 3:6] = np.where(known[:, None], vL[rows], 0.0)
-        out[:, 6] = np.where(known, obs.leader_age[rows], 0.0)
-        out[:, 7] = known
-        out[:, 8:11] = obs.vel[rows]
-        out[:, 11:13] = base[rows, :2]
+        known = obs.has_leader
+        full = np.empty((obs.n, self.dim))  # every UAV's row, the agents' taken once
+        np.subtract(qL, obs.pos, out=full[:, 0:3])
+        full[:, 3:6] = vL
+        full[:, 6] = obs.leader_age
+        full[:, 7] = known
+        full[:, 8:11] = obs.vel
+        full[:, 11:13] = base[:, :2]
+        if not known.all():
+            full[~known, 0:7] = 0.0
         if self.K:
             d = norm_rows(obs.pair_offset)
             ranges, flags = nearest(
                 obs.n, obs.pair_i, d, obs.pair_threat.astype(bool), self.K, self.p.r2
             )
-            out[:, BASE_DIM : BASE_DIM + self.K] = ranges[rows]
-            out[:, BASE_DIM + self.K :] = flags[rows]
-        return out.reshape(self.R, self.A, self.dim)
+            full[:, BASE_DIM : BASE_DIM + self.K] = ranges
+            full[:, BASE_DIM + self.K :] = flags
+        return full[self.rows].reshape(self.R, self.A, self.dim)
 
     def reset(self, seeds: Sequence[int]) -> FloatArray:
         """Start every swarm (one seed each); the first observations ``(R, A, D)``."""
@@ -190,8 +191,12 @@ class FlockCore:
         rows = self.rows
         if self.residual:
             moved = np.any(act != 0.0, axis=1)  # a zero residual leaves the command as it is
-            r = rows[moved]
-            cmd[r, :2] = self.base[r, :2] + act[moved]
+            if moved.all():
+                r = rows
+                cmd[r, :2] += act
+            else:
+                r = rows[moved]
+                cmd[r, :2] = self.base[r, :2] + act[moved]
         else:
             moved = np.ones(len(rows), dtype=bool)
             r = rows

@@ -40,6 +40,7 @@ from scipy.sparse.csgraph import connected_components, shortest_path
 
 from simfc.network.topology import RadioTopology
 from simfc.scenario import ChannelSection
+from simfc.vec import unique_ints
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -273,7 +274,7 @@ class BackboneRouting:
             self.adv_t = np.concatenate([self.adv_t[keep], last_t[k // self.B]])
             order = np.argsort(self.adv_key, kind="stable")
             self.adv_key, self.adv_t = self.adv_key[order], self.adv_t[order]
-        self._refresh_graph()
+            self._refresh_graph()  # (no TC, no change)
 
     def expire(self, t: float) -> None:
         """Drop advertisements older than ``topology_hold_s``."""
@@ -285,7 +286,7 @@ class BackboneRouting:
     def _refresh_graph(self) -> None:
         b = self.B
         u, v = self.adv_key // b, self.adv_key % b
-        edges = np.unique(np.minimum(u, v) * b + np.maximum(u, v))
+        edges = unique_ints(np.minimum(u, v) * b + np.maximum(u, v))
         if len(edges) == len(self._edges) and np.array_equal(edges, self._edges):
             return
         if self.R == 1:
@@ -329,7 +330,7 @@ class BackboneRouting:
         if not len(src) or self.B == 0:
             return _empty_i(), _empty_i()
         o = self.local[src]
-        runs = np.unique(self.rep[o])
+        runs = unique_ints(self.rep[o])
         stale = self._relay_version[runs] != self.version[runs]
         due = runs[stale & (t - self._relay_time[runs] >= self.section.hello_s - 1e-9)]
         if len(due):
@@ -355,24 +356,32 @@ class BackboneRouting:
         alone: the components are disjoint); the other runs keep theirs."""
         g = self.graph()
         b = self.B
-        mine = np.isin(self.rep, runs) if self.R > 1 else np.ones(b, dtype=bool)
+        if self.R > 1:  # the runs' subgraph (runs share no edge): the same picks, less work
+            idx = np.flatnonzero(np.isin(self.rep, runs))
+            g = g[idx][:, idx]
+        else:
+            idx = np.arange(b, dtype=np.int64)
+        m = len(idx)
         ncomp, comp = connected_components(g, directed=False)
         label = np.full(ncomp, b, dtype=np.int64)  # a component is named by its first node
-        np.minimum.at(label, comp, np.arange(b, dtype=np.int64))
+        np.minimum.at(label, comp, idx)
         size = np.bincount(comp, minlength=ncomp)[comp].astype(np.int64)
-        self._degree[mine] = np.diff(g.indptr)[mine]
-        self._comp[mine] = label[comp][mine]
-        self._comp_size[mine] = size[mine]
-        closed = (g + csr_matrix((np.ones(b), (np.arange(b), np.arange(b))), shape=(b, b))).tocsr()
-        uncovered = ((size > 1) & mine).astype(np.float64)  # lone nodes relay nothing
+        self._degree[idx] = np.diff(g.indptr)
+        self._comp[idx] = label[comp]
+        self._comp_size[idx] = size
+        closed = (g + csr_matrix((np.ones(m), (np.arange(m), np.arange(m))), shape=(m, m))).tocsr()
+        uncovered = (size > 1).astype(np.float64)  # lone nodes relay nothing
         chosen: list[int] = []
         while uncovered.any():
             gain = closed @ uncovered
             best = int(np.argmax(gain))
             chosen.append(best)
             uncovered[closed.indices[closed.indptr[best] : closed.indptr[best + 1]]] = 0.0
+        mine = np.zeros(b, dtype=bool)
+        mine[idx] = True
         kept = self._relays[~mine[self._relays]]
-        self._relays = np.sort(np.concatenate([kept, np.asarray(chosen, dtype=np.int64)]))
+        picked = idx[np.asarray(chosen, dtype=np.int64)]
+        self._relays = np.sort(np.concatenate([kept, picked]))
 
     # ----------------------------------------------------------------- routes
 
@@ -386,7 +395,7 @@ class BackboneRouting:
         if m == 0:
             return np.zeros((0, 1), dtype=np.int64), _empty_i()
         a, z = self.local[g1], self.local[g2]
-        srcs = np.unique(a)
+        srcs = unique_ints(a)
         missing = [int(s) for s in srcs if int(s) not in self._pred]
         if missing:
             _, pred = shortest_path(

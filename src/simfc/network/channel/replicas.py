@@ -154,18 +154,33 @@ class Streams:
                 for _, _, ks in groups
             ]
             totals = [t.tolist() if isinstance(t, np.ndarray) else t for t in totals]
-        got: list[list[NDArray[Any]]] = [[] for _ in groups]
-        for r in range(R):
-            integers, random, normal = self._calls[r]
-            for gi, (what, high, _) in enumerate(groups):
-                n = totals[gi][r]
-                if n:
-                    if what == "random":
-                        got[gi].append(random(n))
-                    elif what == "normal":
-                        got[gi].append(normal(n))
-                    else:
-                        got[gi].append(integers(0, high, n))
+        # runs are independent: group after group, each run with values in turn (a run's own
+        # calls stay in plan order); only the runs with values are visited
+        got: list[list[NDArray[Any]]] = []
+        calls = self._calls
+        for gi, (what, high, _) in enumerate(groups):
+            tot_g = totals[gi]
+            if R > 1:
+                arr = np.asarray(tot_g)
+                nz = np.flatnonzero(arr)
+                todo = list(zip(nz.tolist(), arr[nz].tolist(), strict=True))
+            else:
+                todo = [(0, tot_g[0])]
+            if what == "random":
+                got.append([calls[r][1](n) for r, n in todo if n])
+            elif what == "normal":
+                got.append([calls[r][2](n) for r, n in todo if n])
+            else:  # a scalar draw costs a third of a vector one; n of them are its n values
+                flat: list[Any] = []
+                for r, n in todo:
+                    integers = calls[r][0]
+                    if n == 1:
+                        flat.append(integers(0, high))
+                    elif n <= 3:
+                        flat.extend([integers(0, high) for _ in range(n)])
+                    elif n:
+                        flat.extend(integers(0, high, n).tolist())
+                got.append([np.array(flat, dtype=np.int64)] if flat else [])
         for gi, (_, _, ks) in enumerate(groups):
             if not got[gi]:
                 continue

@@ -14,6 +14,7 @@ import numpy as np
 from simfc.network.base import IntArray
 from simfc.network.channel.tables import pad_columns
 from simfc.network.routing import BackboneRouting, TreeRoutes
+from simfc.vec import unique_ints
 
 
 def _empty_i() -> IntArray:
@@ -57,9 +58,9 @@ class RouteCache:
             ok = (self.key[pos] == key) & ((v < 0) | (v == self.routing.version[self.run_of[src]]))
             if np.count_nonzero(ok) == len(ok):
                 return pos
-            self._add(np.unique(key[~ok]))
+            self._add(unique_ints(key[~ok]))
         else:
-            self._add(np.unique(key))
+            self._add(unique_ints(key))
         out: IntArray = self.key.searchsorted(key)
         return out
 
