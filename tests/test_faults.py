@@ -330,3 +330,37 @@ def test_every_backend_honours_the_loss(backend: str) -> None:
         sigma = math.sqrt(offered * r0 * p * (1 - p))
         assert abs(got - offered * r0 * (1 - p)) < 4 * sigma + 1, (kind, got, offered, r0)
         assert offered * r0 - got > 4 * sigma  # far from what no loss would give
+
+
+def test_a_follower_that_hears_nothing_beacons_fast_so_the_others_hear_it() -> None:
+    """A follower whose receptions are all lost (link loss 1.0 on it from 20 s to 30 s) has
+    heard no frame of its leader after 0.5 s (knowledge.leader_unheard): it beacons every
+    beacon_fast_s while deaf (the loss is on its receptions: the UAVs near it hear those
+    beacons); before and after it beacons at its idle or company rate."""
+    from simfc.knowledge import LEADER_UNHEARD_S
+    from simfc.world import build_world
+
+    s = sc.load(
+        "line",
+        [
+            "scenario.duration_s=40",
+            'faults.link=[{loss = 1.0, uavs = ["F12"], from_s = 20, until_s = 30}]',
+        ],
+    )
+    w = build_world(s)
+    f12 = w.hierarchy.ids.index("F12")
+    sim, carry = loop.init([w])
+    beacons: list[float] = []
+    while carry.k < sim.steps:
+        t = carry.k * sim.T0
+        carry = loop.step(sim, carry)
+        if carry.comms.proto.beacon_last[f12] == t:  # a beacon left F12 in this period
+            beacons.append(t)
+    b = np.asarray(beacons)
+    deaf = b[(b >= 20 + LEADER_UNHEARD_S + 0.2) & (b < 30)]
+    gaps = np.diff(deaf)
+    fast = s.protocol.beacon_fast_s
+    assert len(deaf) >= 0.8 * (10 - LEADER_UNHEARD_S) / fast
+    assert gaps.max() <= fast + 0.1 + 1e-9
+    calm = b[(b >= 5) & (b < 19)]
+    assert len(calm) < 0.3 * 14 / fast  # idle or company rate outside the window

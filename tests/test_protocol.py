@@ -219,3 +219,30 @@ def test_a_beacon_is_needed_by_company_or_a_manoeuvre_not_by_ones_leader() -> No
         pair_leader=np.array([False, True, False]),
     )
     assert beacon_needed(obs, manoeuvring(obs, 1.0)).tolist() == [False, False, True, True]
+
+
+def test_a_follower_holding_for_want_of_its_leader_beacons_as_if_manoeuvring() -> None:
+    """A follower with no leader knowledge hovers while the formation flies on: with the
+    follower mask it counts as manoeuvring (fast beacons, needed); the root does not."""
+    from simfc.controllers.base import Observation
+    from simfc.separation import beacon_needed, manoeuvring
+
+    n = 3
+    obs = Observation(
+        pos=np.zeros((n, 3)),
+        vel=np.zeros((n, 3)),
+        has_leader=np.array([False, True, False]),  # the root; a follower; one holding
+        leader_pos=np.zeros((n, 3)),
+        leader_vel=np.zeros((n, 3)),
+        leader_omega=np.zeros(n),
+        leader_age=np.zeros(n),
+        pair_i=np.zeros(0, dtype=np.int64),
+        pair_offset=np.zeros((0, 3)),
+        pair_vel=np.zeros((0, 3)),
+        pair_threat=np.zeros(0, bool),
+    )
+    follower = np.array([False, True, True])
+    assert manoeuvring(obs, 1.0).tolist() == [False, False, False]  # without the mask
+    man = manoeuvring(obs, 1.0, follower)
+    assert man.tolist() == [False, False, True]
+    assert beacon_needed(obs, man, follower).tolist() == [False, False, True]

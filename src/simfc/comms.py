@@ -324,7 +324,9 @@ class Comms(FaultsMixin):
             self.kn, obs, j = knowledge.observe(self.rules, self.kn, t, own_est, state.vel)
             self._count_ages(obs)
         ti, tj = knowledge.threat_pairs(obs, j)
-        man = separation.manoeuvring(obs, self.sc.protocol.speed_threshold_mps)
+        man = separation.manoeuvring(obs, self.sc.protocol.speed_threshold_mps, self.has_leader)
+        if link is not None:  # the leaders' link-layer beacons sampled: who hears nothing
+            man |= knowledge.leader_unheard(self.rules, self.kn, t)
         return Sensed(
             observation=obs,
             own_est=own_est,
@@ -332,7 +334,7 @@ class Comms(FaultsMixin):
             threat_j=tj,
             inbox=inbox,
             manoeuvring=man if self.rules.layer_scheme else None,
-            beacon_needed=separation.beacon_needed(obs, man),
+            beacon_needed=separation.beacon_needed(obs, man, self.has_leader),
             link_rss=link,
         )
 

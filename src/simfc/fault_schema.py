@@ -11,6 +11,10 @@ Faults are events between control periods (``docs/model.md``, "Faults and re-ele
   until_s)``; with ``burst_s > 0`` losses come in bursts (a Gilbert-Elliott chain: all lost
   in the bad state, whose mean sojourn is ``burst_s``), per receiving UAV (``scope = "uav"``)
   or per radio channel (``scope = "channel"``); ``uavs`` / ``channels`` restrict it.
+  ``model``: who draws the loss: ``"simfc"`` (at the network's output, the same draws on every
+  backend), ``"ns3"`` (ns-3's own ``RateErrorModel`` on the receivers' PHYs, the ``ns3``
+  backend only, i.i.d. only: ns-3 has no time-based burst model), ``"auto"`` (the default:
+  ``"ns3"`` where it can, on the ``ns3`` backend for an i.i.d. entry, else ``"simfc"``).
 - ``[[faults.gnss]]``: ``kind = "outage"`` (no fixes: the UAVs dead-reckon, with a velocity
   error of ``drift_mps``) or ``"jump"`` (the fixes are off by ``jump_m``) in a window.
 - ``[[faults.rss]]``: every RSS sample the listed UAVs take is off by ``bias_db`` in a window.
@@ -89,6 +93,7 @@ class LinkFault(_Window):
     channels: Annotated[list[Annotated[int, Field(ge=1, le=196)]], Field(max_length=64)] | None = (
         None
     )
+    model: Literal["auto", "simfc", "ns3"] = "auto"
 
     @model_validator(mode="after")
     def _scoped(self) -> LinkFault:
@@ -98,7 +103,16 @@ class LinkFault(_Window):
             raise ValueError('uavs: only with scope = "uav"')
         if self.burst_s > 0 and self.loss >= 1.0:
             raise ValueError("loss: bursts need loss < 1 (a chain that never leaves the bad state)")
+        if self.model == "ns3" and self.burst_s > 0:
+            raise ValueError(
+                'model: "ns3" draws i.i.d. loss only (ns-3 has no time-based burst model); '
+                'use model = "simfc" or "auto" for burst_s > 0'
+            )
         return self
+
+    def native(self, backend: str) -> bool:
+        """Is this entry's loss drawn by ns-3's own error model on ``backend``?"""
+        return backend == "ns3" and self.model != "simfc" and self.burst_s == 0 and self.loss > 0
 
 
 class GnssFault(_Window):

@@ -56,8 +56,17 @@ def leaders_of_layer(h: Hierarchy, layer: int) -> IntArray:
     return np.flatnonzero(leads & (h.layer == layer)).astype(np.int64)
 
 
-def check(section: FaultsSection, h: Hierarchy, duration_s: float) -> None:
-    """Refuse faults that name no UAV of the swarm or fall outside the run (one line)."""
+def check(
+    section: FaultsSection, h: Hierarchy, duration_s: float, backend: str = "channel"
+) -> None:
+    """Refuse faults that name no UAV of the swarm or fall outside the run, or ask ns-3's
+    error models of another backend (one line)."""
+    for k, lf in enumerate(section.link):
+        if lf.model == "ns3" and backend != "ns3":
+            raise InputError(
+                f"faults.link.{k}.model",
+                f'"ns3" (ns-3\'s own error model) needs network.backend = "ns3", not {backend!r}',
+            )
     for k, f in enumerate(section.uav):
         where = f"faults.uav.{k}"
         if f.id is not None and f.id not in h.ids:
@@ -113,6 +122,7 @@ class Window:
     offset: int  # the run's first UAV: a run's draws are those it makes alone
     size: int  # the run's UAVs
     link: LinkFault | None = None
+    native: bool = False  # a link entry whose loss ns-3's own error model draws (not here)
     gnss: GnssFault | None = None
     bias_db: float = 0.0
     drift: FloatArray | None = None  # (n, 2) velocity error of a GNSS outage (m/s)
@@ -176,7 +186,8 @@ class FaultPlan:
             for k, lf in enumerate(fs.link):
                 mask = spread(_ids(h, f"faults.link.{k}.uavs", lf.uavs))
                 until = np.inf if lf.until_s is None else lf.until_s
-                links.append(Window(mask, lf.from_s, until, r, off, h.n, link=lf))
+                native = lf.native(sc.network.backend)
+                links.append(Window(mask, lf.from_s, until, r, off, h.n, link=lf, native=native))
             for k, gf in enumerate(fs.gnss):
                 mask = spread(_ids(h, f"faults.gnss.{k}.uavs", gf.uavs))
                 until = np.inf if gf.until_s is None else gf.until_s
@@ -337,7 +348,7 @@ class FaultState:
         for w, bad in zip(self.plan.links, self.bad, strict=True):
             lf = w.link
             assert lf is not None
-            if not w.on(t) or lf.loss <= 0.0:
+            if not w.on(t) or lf.loss <= 0.0 or w.native:
                 continue
             rows = np.flatnonzero(self.layout.run[dl.dst] == w.run)
             if lf.scope == "uav":

@@ -273,6 +273,30 @@ def observe(
     return kn, obs, j
 
 
+LEADER_UNHEARD_S = 0.5  # no frame of one's leader for this long: five AP beacons missed
+
+
+def leader_unheard(rules: Rules, kn: Knowledge, t: float) -> BoolArray:
+    """``(n,)`` followers that have heard no frame of their leader (no RSS sample of it: its
+    link-layer beacons, every 102.4 ms, or any message) for ``LEADER_UNHEARD_S``: their radio
+    hears nothing (a fade, a burst of loss, a leader gone quiet). They cannot know who comes
+    by, so they beacon as if manoeuvring (:func:`simfc.separation.manoeuvring`): the UAVs near
+    them then know them, whatever they hear themselves. Only meaningful with the leaders'
+    link-layer beacons sampled (``sensing.rss.ap_beacons``)."""
+    out = np.zeros(kn.n, dtype=bool)
+    f = np.flatnonzero(rules.has_leader)
+    if not len(f):
+        return out
+    if not len(kn.key):
+        out[f] = True
+        return out
+    rows, found = kn.rows_of(f * kn.n + rules.leader[f])
+    stamp = kn.rss_stamp[np.minimum(rows, len(kn.key) - 1)]
+    heard = found & (t - stamp <= LEADER_UNHEARD_S + 1e-9)  # (a NaN stamp: never heard)
+    out[f] = ~heard
+    return out
+
+
 def ideal_observe(
     rules: Rules,
     state: SwarmState,

@@ -120,22 +120,33 @@ def closest_approach(
     return offset + rel_vel * t_star[:, None]
 
 
-def manoeuvring(obs: Observation, threshold_mps: float) -> BoolArray:
+def manoeuvring(
+    obs: Observation, threshold_mps: float, follower: BoolArray | None = None
+) -> BoolArray:
     """``(n,)`` followers whose horizontal velocity is more than ``threshold_mps`` off their
     leader's known velocity (they fly through the formation, not with it), or that have a
-    threat (both of a closing pair must hear each other often)."""
+    threat (both of a closing pair must hear each other often), or that hold where they are
+    for want of leader knowledge (``follower``: the rows that have a leader; a holding one
+    hovers while the formation flies on, so the UAVs that come by must hear it: a sibling of
+    a follower that lost its leader's statuses otherwise flies into it unheard)."""
     dv = obs.vel[:, :2] - obs.leader_vel[:, :2]
     off = obs.has_leader & (dot_rows(dv, dv) > threshold_mps * threshold_mps)
     threatened = np.bincount(obs.pair_i[obs.pair_threat], minlength=obs.n) > 0
-    return off | (obs.has_leader & threatened)
+    out = off | (obs.has_leader & threatened)
+    if follower is not None:
+        out |= follower & ~obs.has_leader
+    return out
 
 
-def beacon_needed(obs: Observation, manoeuvres: BoolArray) -> BoolArray:
+def beacon_needed(
+    obs: Observation, manoeuvres: BoolArray, follower: BoolArray | None = None
+) -> BoolArray:
     """``(n,)`` followers whose presence beacon someone needs now: they know a UAV other than
     their leader within the neighbour radius (a pair of their observation; its beacons let it
     range them), or they manoeuvre (``manoeuvres``, :func:`manoeuvring`: the UAVs they pass
-    must hear them). The others beacon once every idle period only
-    (:func:`simfc.protocol.beacon_idle_s`)."""
+    must hear them; with ``follower``, the rows that have a leader, a holding one too). The
+    others beacon once every idle period only (:func:`simfc.protocol.beacon_idle_s`)."""
     nb = obs.pair_i if obs.pair_leader is None else obs.pair_i[~obs.pair_leader]
     company = np.bincount(nb, minlength=obs.n) > 0
-    return obs.has_leader & (company | manoeuvres)
+    mine = obs.has_leader if follower is None else (obs.has_leader | follower)
+    return mine & (company | manoeuvres)

@@ -76,7 +76,7 @@ def build_world(scenario: Scenario) -> World:
     check_memory(scenario)  # before the hierarchy: a swarm too big for memory fails here
     h = build_hierarchy(scenario.swarm, scenario.flocking, scenario.network.channel)
     duration = run_duration_s(scenario, tr)
-    faults.check(scenario.faults, h, duration)
+    faults.check(scenario.faults, h, duration, scenario.network.backend)
     alt = layer_altitudes(scenario.swarm, h.depth)
     return World(
         scenario=scenario,

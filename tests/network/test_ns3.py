@@ -519,3 +519,56 @@ def test_the_module_itself_refuses_to_load_without_ns3(monkeypatch: pytest.Monke
     monkeypatch.setitem(sys.modules, "ns3", None)  # as if not installed
     with pytest.raises(InputError, match=r"pip install 'simfc\[ns3\]'"):
         network.get("ns3")
+
+
+def _loss_run(*overrides: str) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """A 20 s ns-3 line with ``overrides``; the metrics and the ns-3 loss-model counters at
+    t = 11.9, 17.5 and the end (PingAll's pings, from 10 s, are most of the message frames)."""
+    from simfc import loop
+
+    w = build_world(sc.load("line", ["network.backend=ns3", "scenario.duration_s=20", *overrides]))
+    sim, carry = loop.init([w])
+    marks = []
+    try:
+        while carry.k < sim.steps:
+            carry = loop.step(sim, carry)
+            if carry.k in (119, 175):
+                marks.append(carry.comms.net.stats_of(0).get("loss_model", {}))
+        results = loop.finish(sim, carry)
+    finally:
+        loop.close(carry)
+    marks.append(results[0].metrics["network"].get("loss_model", {}))
+    return results[0].metrics, marks
+
+
+def test_link_loss_on_ns3s_own_error_model_drops_message_frames_in_its_window() -> None:
+    """``[[faults.link]]`` with ``model = "ns3"``: a RateErrorModel on every receiver's PHY,
+    enabled from 12 s to 17 s, drops about ``loss`` of the frames that carry a message there
+    (binomial bounds), none before or after; statuses (broadcasts, one attempt) lose some,
+    while pings (unicast) are retried by the MAC; "auto" is the same model on ns-3."""
+    entry = 'faults.link=[{loss = 0.4, from_s = 12, until_s = 17, model = "ns3"}]'
+    m, marks = _loss_run(entry)
+    before, during, after = marks
+    assert before["dropped"] == 0 and before["devices"] == 12
+    frames = during["message_frames"] - before["message_frames"]
+    assert frames > 500
+    share = during["dropped"] / frames
+    assert abs(share - 0.4) < 4 * (0.4 * 0.6 / frames) ** 0.5
+    assert after["dropped"] == during["dropped"]  # disabled at 17 s
+    assert after["message_frames"] > during["message_frames"]
+    assert m["messages"]["ping_request"]["delivery_ratio"] > 0.95
+    auto, _ = _loss_run(entry.replace('"ns3"', '"auto"'))
+    assert auto["messages"] == m["messages"] and auto["NTAD"] == m["NTAD"]
+
+
+def test_link_loss_drawn_by_simfc_on_ns3_leaves_ns3s_error_models_out() -> None:
+    m, marks = _loss_run('faults.link=[{loss = 0.4, model = "simfc"}]')
+    assert marks[-1] == {}  # no error model installed
+    assert m["messages"]["status"]["delivery_ratio"] < 0.8  # the simulator's loss instead
+
+
+def test_ns3s_error_model_is_refused_on_another_backend_and_for_bursts() -> None:
+    with pytest.raises(InputError, match=r"faults\.link\.0\.model"):
+        build_world(sc.load("line", ['faults.link=[{loss = 0.2, model = "ns3"}]']))
+    with pytest.raises(InputError, match="burst"):
+        sc.load("line", ['faults.link=[{loss = 0.2, burst_s = 1.0, model = "ns3"}]'])

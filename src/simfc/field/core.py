@@ -234,9 +234,10 @@ class AgentCore:
         ti, tj = knowledge.threat_pairs(obs, pj)
         self.threat = [int(j) for j in tj[ti == self.i]]
         row = observation_row(obs, self.i)
-        man = separation.manoeuvring(row, self.sc.protocol.speed_threshold_mps)
+        me = self.has_leader_all[self.i : self.i + 1]
+        man = separation.manoeuvring(row, self.sc.protocol.speed_threshold_mps, me)
         self.manoeuvring = man if self.rules.layer_scheme else None
-        self.beacon_needed = separation.beacon_needed(row, man)
+        self.beacon_needed = separation.beacon_needed(row, man, me)
         return row
 
     def command(self, obs: Observation, t_mission: float | None, own_pos: FloatArray) -> FloatArray:

@@ -84,6 +84,7 @@ C_MPS = 299_792_458.0
 _BASE = 10 << 24  # 10.0.0.0
 _MASK16 = 0xFFFF0000
 _HOSTS16 = 0x0000FFFF
+LOSS_STREAM = 1000  # ns-3 random stream of the first [[faults.link]] error model
 
 
 # --------------------------------------------------------------------------- importing ns-3
@@ -398,9 +399,38 @@ class NS3Network:
             if len(plan.hna):
                 a = plan.hna
                 net.AddHna(len(a), _i64(a[:, 0]), _i64(a[:, 1]), _i64(a[:, 2]))
+            self._add_loss_models(net, scenario, hierarchy)
         except Exception:
             self.close()
             raise
+
+    def _add_loss_models(self, net: Any, scenario: Scenario, hierarchy: Hierarchy) -> None:
+        """``[[faults.link]]`` entries whose loss ns-3 draws (:meth:`LinkFault.native`): a
+        ``RateErrorModel`` per entry on the receiving devices' PHYs, enabled over the entry's
+        window, dropping only the frames that carry a message (``ns3_helper.cpp``,
+        ``MessageErrorModel``); its random stream is ``LOSS_STREAM + k`` of the run's ns-3
+        seed and run number. The simulator does not draw these entries' loss again."""
+        for k, lf in enumerate(scenario.faults.link):
+            if not lf.native("ns3"):
+                continue
+            if lf.scope == "uav" and lf.uavs is not None:
+                nodes = np.asarray([hierarchy.ids.index(u) for u in lf.uavs], dtype=np.int64)
+            else:
+                nodes = np.arange(self.n, dtype=np.int64)
+            chans = np.asarray(
+                lf.channels if lf.scope == "channel" and lf.channels else [], dtype=np.int64
+            )
+            until = -1 if lf.until_s is None else round(lf.until_s * 1e9) + self._offset_ns
+            net.AddLoss(
+                float(lf.loss),
+                round(lf.from_s * 1e9) + self._offset_ns,
+                until,
+                LOSS_STREAM + k,
+                len(nodes),
+                _i64(nodes),
+                len(chans),
+                _i64(chans) if len(chans) else _i64(np.zeros(1, dtype=np.int64)),
+            )
 
     # ----------------------------------------------------------------- the interface
 
@@ -450,6 +480,12 @@ class NS3Network:
         out["rss_fallback"] = raw.get("rss_fallback", 0)
         out["frames"] = {"2g4": raw.get("frames_2g4", 0), "5g": raw.get("frames_5g", 0)}
         out["ns3_events"] = raw.get("events", 0)
+        if raw.get("loss_model_devices", 0):  # [[faults.link]] on ns-3's own error models
+            out["loss_model"] = {
+                "devices": raw.get("loss_model_devices", 0),
+                "message_frames": raw.get("loss_model_messages", 0),
+                "dropped": raw.get("loss_model_drops", 0),
+            }
         out["drops"] = {
             "arp": raw.get("arp_drops", 0),
             **{k.removeprefix("ip_drop."): v for k, v in raw.items() if k.startswith("ip_")},

@@ -99,6 +99,103 @@ KindIndex(int64_t kind)
     return (kind >= 0 && kind < kKinds) ? static_cast<int>(kind) : 0;
 }
 
+// ns-3's own error model as [[faults.link]] message loss (issue 12): the receive error model
+// of a device's PHY (WifiPhy::SetPostReceptionErrorModel), applied only to the frames that
+// carry a simfc message (IPv4, UDP, to the simfc port): beacons, ACKs, ARP and OLSR are
+// untouched, so a lossy link loses messages, not its association or its routes. Each inner
+// model is one entry's RateErrorModel (its window: Enable/Disable scheduled); a frame is lost
+// if any enabled inner model corrupts it (each draws, so each keeps its own stream).
+class MessageErrorModel : public ErrorModel
+{
+  public:
+    static TypeId GetTypeId()
+    {
+        static TypeId tid = TypeId("ns3::SimfcMessageErrorModel")
+                                .SetParent<ErrorModel>()
+                                .SetGroupName("Network")
+                                .AddConstructor<MessageErrorModel>();
+        return tid;
+    }
+
+    uint16_t port = 0;
+    std::vector<Ptr<ErrorModel>> inner;
+    int64_t corrupted = 0; // frames carrying a message it dropped
+    int64_t seen = 0;      // frames offered to it
+    int64_t messages = 0;  // of them, frames carrying a message
+
+  private:
+    bool DoCorrupt(Ptr<Packet> pkt) override
+    {
+        ++seen;
+        if (!CarriesMessage(pkt))
+        {
+            return false;
+        }
+        ++messages;
+        bool lost = false;
+        for (const Ptr<ErrorModel>& m : inner)
+        {
+            lost = m->IsCorrupt(pkt) || lost;
+        }
+        corrupted += lost ? 1 : 0;
+        return lost;
+    }
+
+    void DoReset() override
+    {
+        for (const Ptr<ErrorModel>& m : inner)
+        {
+            m->Reset();
+        }
+    }
+
+    // The model is handed the received MPDU without its MAC header in ns-3.44 (from the
+    // LLC/SNAP header on); a MAC header in front is skipped as well.
+    bool CarriesMessage(Ptr<Packet> pkt) const
+    {
+        Ptr<Packet> q = pkt->Copy();
+        if (!AtSnap(q))
+        {
+            if (q->GetSize() < 24)
+            {
+                return false;
+            }
+            WifiMacHeader mac;
+            q->RemoveHeader(mac);
+            if (!mac.IsData() || !AtSnap(q))
+            {
+                return false;
+            }
+        }
+        LlcSnapHeader llc;
+        q->RemoveHeader(llc);
+        if (llc.GetType() != 0x0800 || q->GetSize() < 28)
+        {
+            return false;
+        }
+        Ipv4Header ip;
+        q->RemoveHeader(ip);
+        if (ip.GetProtocol() != UdpL4Protocol::PROT_NUMBER)
+        {
+            return false;
+        }
+        UdpHeader udp;
+        q->RemoveHeader(udp);
+        return udp.GetDestinationPort() == port;
+    }
+
+    static bool AtSnap(Ptr<Packet> q)
+    {
+        uint8_t head[3] = {};
+        if (q->GetSize() < 8)
+        {
+            return false;
+        }
+        q->CopyData(head, 3);
+        return head[0] == 0xAA && head[1] == 0xAA && head[2] == 0x03;
+    }
+};
+
 class Net
 {
   public:
@@ -417,6 +514,70 @@ class Net
         m_rxSrc.clear();
     }
 
+    // One [[faults.link]] entry on ns-3's own RateErrorModel: frames carrying a message are
+    // lost with probability `rate` at the receivers `nodes` (their uplink and AP devices; only
+    // those tuned to one of `chans` when nCh > 0), from `fromNs` to `untilNs` (-1: the end),
+    // with the model's random stream `stream` (RateErrorModel::AssignStreams).
+    void AddLoss(double rate,
+                 int64_t fromNs,
+                 int64_t untilNs,
+                 int64_t stream,
+                 int nNodes,
+                 const int64_t* nodes,
+                 int nCh,
+                 const int64_t* chans)
+    {
+        Ptr<RateErrorModel> em = CreateObject<RateErrorModel>();
+        em->SetUnit(RateErrorModel::ERROR_UNIT_PACKET);
+        em->SetRate(rate);
+        em->AssignStreams(stream);
+        em->Disable();
+        Simulator::Schedule(NanoSeconds(fromNs) - Simulator::Now(), &ErrorModel::Enable, em);
+        if (untilNs >= 0)
+        {
+            Simulator::Schedule(NanoSeconds(untilNs) - Simulator::Now(),
+                                &ErrorModel::Disable,
+                                em);
+        }
+        for (int k = 0; k < nNodes; ++k)
+        {
+            int i = static_cast<int>(nodes[k]);
+            for (Ptr<WifiNetDevice> d : {m_up[i], m_ap[i]})
+            {
+                if (!d)
+                {
+                    continue;
+                }
+                int64_t number = d->GetPhy()->GetChannelNumber();
+                if (nCh > 0 && std::find(chans, chans + nCh, number) == chans + nCh)
+                {
+                    continue;
+                }
+                auto it = m_loss.find(d);
+                if (it == m_loss.end())
+                {
+                    Ptr<MessageErrorModel> m = CreateObject<MessageErrorModel>();
+                    m->port = static_cast<uint16_t>(p.port);
+                    d->GetPhy()->SetPostReceptionErrorModel(m);
+                    it = m_loss.emplace(d, m).first;
+                }
+                it->second->inner.push_back(em);
+            }
+        }
+    }
+
+    // The error models of AddLoss: frames carrying a message they dropped (what = 0), frames
+    // they saw (1), of them frames carrying a message (2); devices with one (3).
+    int64_t LossCount(int what) const
+    {
+        int64_t total = 0;
+        for (const auto& [dev, m] : m_loss)
+        {
+            total += what == 0 ? m->corrupted : what == 1 ? m->seen : what == 2 ? m->messages : 1;
+        }
+        return total;
+    }
+
     // Counters as "name value" lines (kinds as name.kind).
     std::string Stats() const
     {
@@ -439,6 +600,10 @@ class Net
         o << "frames_2g4 " << m_phyTx[0] << "\n";
         o << "frames_5g " << m_phyTx[1] << "\n";
         o << "events " << Simulator::GetEventCount() << "\n";
+        o << "loss_model_drops " << LossCount(0) << "\n";
+        o << "loss_model_frames " << LossCount(1) << "\n";
+        o << "loss_model_messages " << LossCount(2) << "\n";
+        o << "loss_model_devices " << LossCount(3) << "\n";
         for (const auto& [reason, count] : m_ipDrops)
         {
             o << "ip_drop." << reason << " " << count << "\n";
@@ -498,6 +663,7 @@ class Net
     int64_t m_olsrBytes = 0;
     int64_t m_olsrMessages = 0;
     int64_t m_arpDrops = 0;
+    std::map<Ptr<WifiNetDevice>, Ptr<MessageErrorModel>> m_loss;
     int64_t m_phyTx[2] = {}; // frames put on the air: 2.4 GHz, 5 GHz
     std::map<std::string, int64_t> m_ipDrops;
     std::map<std::string, int64_t> m_macDrops;
