@@ -30,6 +30,7 @@ PAPER_SCHEME = (
     "flocking.threat_scope=siblings",
     "network.channel.channel_plan=per-cluster",
     "network.tick_spread_s=0",
+    "protocol.status_request_s=0",
 )
 
 TINY: dict[str, Any] = {

@@ -167,10 +167,11 @@ def test_messages_leave_their_uav_within_the_send_jitter(make_scenario, jitter: 
     assert len(waits) > 80 and len(replies) == 0
     if jitter == 0:
         assert np.all(waits == 0)
-    else:  # U[0, jitter): inside, and spread over it (a Kolmogorov-Smirnov distance)
+    else:  # U[0, jitter): inside, and spread over it (a Kolmogorov-Smirnov distance, below
+        # its 1 % critical value 1.63 / sqrt(n))
         assert np.all((waits >= 0) & (waits < jitter))
         u = np.sort(waits) / jitter
-        assert np.max(np.abs(u - (np.arange(len(u)) + 0.5) / len(u))) < 0.1
+        assert np.max(np.abs(u - (np.arange(len(u)) + 0.5) / len(u))) < 1.63 / np.sqrt(len(u))
 
 
 def test_silent_leader_means_hold(make_scenario) -> None:  # type: ignore[no-untyped-def]

@@ -205,8 +205,10 @@ def test_a_crashed_leaders_cluster_reforms_under_a_live_leader(
     # ELECTs are control messages, in ACM
     msgs = m["messages"]
     assert msgs["elect"]["messages"] == ev["messages"] > 0
-    kinds = ("status", "location", "beacon", "elect")
+    kinds = ("status", "location", "beacon", "elect", "status_request")
     assert m["control_messages"] == sum(msgs[k]["messages"] for k in kinds if k in msgs)
+    # the orphans asked the crashed leader for its status until they re-elected
+    assert msgs["status_request"]["messages"] > 0
 
 
 def test_the_root_is_replaced_and_the_new_root_flies_the_mission_on() -> None:

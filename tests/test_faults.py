@@ -364,3 +364,43 @@ def test_a_follower_that_hears_nothing_beacons_fast_so_the_others_hear_it() -> N
     assert gaps.max() <= fast + 0.1 + 1e-9
     calm = b[(b >= 5) & (b < 19)]
     assert len(calm) < 0.3 * 14 / fast  # idle or company rate outside the window
+
+
+def _deaf_f12(*extra: str) -> tuple[float, dict[str, Any], float]:
+    """F12 hears nothing from 20 s to 28 s: the oldest its leader knowledge got, the run's
+    metrics, T22 + status_request_s."""
+    s = sc.load(
+        "line",
+        [
+            "scenario.duration_s=40",
+            'faults.link=[{loss = 1.0, uavs = ["F12"], from_s = 20, until_s = 28}]',
+            *extra,
+        ],
+    )
+    w = build_world(s)
+    f12 = w.hierarchy.ids.index("F12")
+    sim, carry = loop.init([w])
+    oldest = 0.0
+    while carry.k < sim.steps:
+        carry = loop.step(sim, carry)
+        oldest = max(oldest, carry.k * sim.T0 - carry.comms.kn.leader_stamp[f12])
+    return oldest, loop.finish(sim, carry)[0].metrics, s.timing.T22_s + s.protocol.status_request_s
+
+
+def test_a_follower_that_missed_its_leaders_statuses_asks_and_gets_one_at_once() -> None:
+    """Without status requests F12's next status after the window comes on its leader's own
+    period; with them (the default) F12 asks from T22 + status_request_s on, every
+    status_request_s (the answers inside the window are lost), the leader answers at the next
+    period: F12's knowledge is never older than the window plus T22, younger than without.
+    Every request is a unicast to the asker's leader, delivered, counted in ACM."""
+    oldest, m, late = _deaf_f12()
+    base, m0, _ = _deaf_f12("protocol.status_request_s=0")
+    assert "status_request" not in m0["messages"]
+    assert oldest <= 28 - 20 + 5.0 + 0.5 < base
+    req = m["messages"]["status_request"]
+    assert req["messages"] >= (28 - (20 + late - 5.0)) // 2  # asked through the window
+    assert req["receptions_delivered"] == req["messages"] == req["receptions_offered"]
+    kinds = ("status", "location", "beacon", "elect", "status_request")
+    acm = sum(m["messages"][k]["messages"] for k in kinds if k in m["messages"])
+    assert m["control_messages"] == acm  # the requests are control messages (ACM)
+    assert m["holding_uav_steps"] == 0

@@ -246,3 +246,41 @@ def test_a_follower_holding_for_want_of_its_leader_beacons_as_if_manoeuvring() -
     man = manoeuvring(obs, 1.0, follower)
     assert man.tolist() == [False, False, True]
     assert beacon_needed(obs, man, follower).tolist() == [False, False, True]
+
+
+def test_a_follower_asks_for_a_late_status_at_most_once_per_request_period() -> None:
+    """request_step: a follower whose leader's last status is older than T22 +
+    status_request_s asks, then again only every status_request_s; a fresh one, a UAV
+    without a leader (NaN) and status_request_s = 0 never ask."""
+    timing = TimingSection(T21_s=3.0, T22_s=5.0)
+    proto = ProtocolSection(status_request_s=2.0)
+    rng = np.random.default_rng(0)
+    st = protocol.init(timing, proto, np.zeros(3, bool), np.zeros(3), np.zeros(3), rng)
+    periods = protocol.Periods.of(timing)
+    asked = []
+    for k in range(60):
+        t = 10.0 + k * T0
+        age = np.array([7.5 + k * T0, 1.0, np.nan])  # late and growing; fresh; no leader
+        st, ask = protocol.request_step(periods, proto, st, t, age)
+        assert not ask[1] and not ask[2]
+        if ask[0]:
+            asked.append(round(t, 6))
+    assert asked == [10.0, 12.0, 14.0]
+    off = ProtocolSection(status_request_s=0.0)
+    _, ask = protocol.request_step(periods, off, st, 20.0, np.array([99.0, 99.0, 99.0]))
+    assert not ask.any()
+
+
+def test_a_leader_asked_for_its_status_sends_it_at_the_next_period() -> None:
+    timing = TimingSection(T21_s=3.0, T22_s=5.0)
+    proto = ProtocolSection()
+    rng = np.random.default_rng(0)
+    lead = np.array([True, False])
+    st = protocol.init(timing, proto, lead, np.zeros(2), np.zeros(2), rng)
+    st, send = protocol.leader_step(timing, proto, st, 0.0, np.zeros(2), np.zeros(2))
+    assert send.tolist() == [True, False]  # the take-off status; the next one is due at 5 s
+    st = protocol.answer_requests(st, 1.2, np.array([0, 1]))  # (1 leads no one: ignored)
+    assert not np.isfinite(st.status_due[1])
+    st, send = protocol.leader_step(timing, proto, st, 1.2, np.zeros(2), np.zeros(2))
+    assert send.tolist() == [True, False]
+    assert st.status_due[0] == pytest.approx(1.2 + timing.T22_s)

@@ -62,7 +62,9 @@ class Sensed:
     threat (they beacon faster, :func:`simfc.separation.manoeuvring`); the followers whose
     presence beacon someone needs now (:func:`simfc.separation.beacon_needed`); the RSS samples
     of the leaders' link-layer beacons taken in (``link_rss``: receiver ``dst``, sender
-    ``hop_src``, time, RSS, ``msg_id`` the sample's row; None without them)."""
+    ``hop_src``, time, RSS, ``msg_id`` the sample's row; None without them); the age of each
+    follower's leader's last status (NaN for the others; None with ideal sensing: nobody asks
+    for a status, :func:`simfc.protocol.request_step`)."""
 
     observation: Observation
     own_est: FloatArray
@@ -72,6 +74,7 @@ class Sensed:
     manoeuvring: BoolArray | None = None
     beacon_needed: BoolArray | None = None
     link_rss: Deliveries | None = None
+    status_age: FloatArray | None = None
 
 
 class Comms(FaultsMixin):
@@ -242,6 +245,9 @@ class Comms(FaultsMixin):
             if np.any(el):
                 ref = self.store.lookup(dl.msg_id[el], "ref").astype(np.int64)
                 self._elect_in = (dl.dst[el], src[el], ref)
+        asked = kind == int(MsgKind.STATUS_REQUEST)
+        if np.any(asked):  # the leaders asked for their status send it now
+            self.proto = protocol.answer_requests(self.proto, t, unique_ints(dl.dst[asked]))
         if self.ping is not None:
             req = kind == int(MsgKind.PING_REQUEST)
             if np.any(req):
@@ -334,6 +340,7 @@ class Comms(FaultsMixin):
             threat_j=tj,
             inbox=inbox,
             manoeuvring=man if self.rules.layer_scheme else None,
+            status_age=None if self.ideal else knowledge.status_age(self.rules, self.kn, t),
             beacon_needed=separation.beacon_needed(obs, man, self.has_leader),
             link_rss=link,
         )
@@ -487,6 +494,7 @@ class Comms(FaultsMixin):
             MsgKind.STATUS: self.sc.protocol.status_bytes,
             MsgKind.LOCATION: self.sc.protocol.location_bytes,
             MsgKind.BEACON: self.sc.protocol.location_bytes,
+            MsgKind.STATUS_REQUEST: self.sc.protocol.request_bytes,
         }
         pay = self._payload(t, state, sensed.own_est)
         speed = np.hypot(state.vel[:, 0], state.vel[:, 1])
@@ -499,6 +507,7 @@ class Comms(FaultsMixin):
             state.omega,
             sensed.manoeuvring,
             sensed.beacon_needed,
+            sensed.status_age,
         )
         if self.faults is not None and np.any(self.faults.radio_off):
             on = ~self.faults.radio_off

@@ -297,6 +297,13 @@ def leader_unheard(rules: Rules, kn: Knowledge, t: float) -> BoolArray:
     return out
 
 
+def status_age(rules: Rules, kn: Knowledge, t: float) -> FloatArray:
+    """``(n,)`` the age of each follower's leader's last status (inf: none yet; NaN for the
+    UAVs without a leader): what a follower asks its leader about when it grows late
+    (:func:`simfc.protocol.request_step`)."""
+    return np.where(rules.has_leader, t - kn.leader_stamp, np.nan)
+
+
 def ideal_observe(
     rules: Rules,
     state: SwarmState,

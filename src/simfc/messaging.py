@@ -7,7 +7,8 @@ protocol timers (:mod:`simfc.protocol`) into this period's :class:`Addressed` me
   or at once on a state change; a follower's LOCATION to each node of its threat set every T1
   (with the layer separation scheme one broadcast frame to those on its channel);
   its presence BEACON to the UAVs on its channel every ``beacon_s`` while someone needs it,
-  else once every idle period (:func:`simfc.protocol.follower_step`);
+  else once every idle period (:func:`simfc.protocol.follower_step`); a follower's
+  STATUS_REQUEST to its leader when its last status is late (:func:`simfc.protocol.request_step`);
 - ``"broadcast"``, :class:`PeriodicBroadcast` (the paper's reference [24]): every UAV, every
   T1 from take-off, its full state to its followers and the UAVs on its channel.
 
@@ -122,6 +123,7 @@ class MessagingPolicy(Protocol):
         omega: FloatArray,
         manoeuvring: BoolArray | None = None,
         needed: BoolArray | None = None,
+        status_age: FloatArray | None = None,
     ) -> tuple[ProtocolState, Due]:
         """The timers after ``t`` and which rows send what at ``t``.
 
@@ -131,6 +133,8 @@ class MessagingPolicy(Protocol):
                 separation scheme beacons them faster; None: never).
             needed: rows whose presence beacon someone needs now
                 (:func:`simfc.separation.beacon_needed`; None: every row's).
+            status_age: the age of each row's leader's last status (NaN: no leader; None:
+                nobody asks for one, :func:`simfc.protocol.request_step`).
         """
         ...
 
@@ -189,10 +193,16 @@ class Algorithm2:
         omega: FloatArray,
         manoeuvring: BoolArray | None = None,
         needed: BoolArray | None = None,
+        status_age: FloatArray | None = None,
     ) -> tuple[ProtocolState, Due]:
         st, status = protocol.leader_step(periods, section, st, t, speed, omega)
         st, loc, bea = protocol.follower_step(periods, section, st, t, manoeuvring, needed)
-        return st, {MsgKind.STATUS: status, MsgKind.LOCATION: loc, MsgKind.BEACON: bea}
+        due = {MsgKind.STATUS: status, MsgKind.LOCATION: loc, MsgKind.BEACON: bea}
+        if status_age is not None:
+            st, due[MsgKind.STATUS_REQUEST] = protocol.request_step(
+                periods, section, st, t, status_age
+            )
+        return st, due
 
     def address(
         self,
@@ -238,6 +248,11 @@ class Algorithm2:
             ci, cj = addressing.channel_pairs(*candidates)
             s_all, r_all = _with_lonely(senders, ci, cj, bea)
             out.append(Addressed(MsgKind.BEACON, True, True, s_all, r_all, senders))
+        if MsgKind.STATUS_REQUEST in due:  # a unicast to one's leader (MAC retries)
+            req = np.flatnonzero(_spread(due[MsgKind.STATUS_REQUEST], rows, h.n) & has_leader)
+            if len(req):
+                lead = addressing.leader[req]
+                out.append(Addressed(MsgKind.STATUS_REQUEST, False, False, req, lead, req))
         return out
 
 
@@ -260,6 +275,7 @@ class PeriodicBroadcast:
         omega: FloatArray,
         manoeuvring: BoolArray | None = None,
         needed: BoolArray | None = None,
+        status_age: FloatArray | None = None,
     ) -> tuple[ProtocolState, Due]:
         st, fire, _ = protocol.follower_step(periods, section, st, t)
         return st, {MsgKind.STATUS: fire}

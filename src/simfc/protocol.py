@@ -52,6 +52,7 @@ class ProtocolState:
         beacon_due: ``(n,)`` next presence beacon (inf when beacons are off).
         beacon_last: ``(n,)`` time of the last presence beacon (-inf: none yet).
         status_sent, changes: ``(n,)`` counts of status broadcasts and of state changes seen.
+        request_last: ``(n,)`` time of the follower's last status request (-inf: none yet).
     """
 
     status_due: FloatArray
@@ -63,6 +64,7 @@ class ProtocolState:
     beacon_last: FloatArray
     status_sent: NDArray[np.int64]
     changes: NDArray[np.int64]
+    request_last: FloatArray
 
 
 @dataclass(frozen=True)
@@ -116,6 +118,7 @@ def init(
         beacon_last=np.full(n, -np.inf),
         status_sent=np.zeros(n, dtype=np.int64),
         changes=np.zeros(n, dtype=np.int64),
+        request_last=np.full(n, -np.inf),
     )
 
 
@@ -161,6 +164,34 @@ def leader_step(
         changes=st.changes + (send & changed),
     )
     return new, send
+
+
+def request_step(
+    timing: Periods, protocol: ProtocolSection, st: ProtocolState, t: float, age: FloatArray
+) -> tuple[ProtocolState, BoolArray]:
+    """Status requests at ``t``: the followers whose leader's last status is ``age`` old
+    (``(n,)``, NaN for rows that have no leader) and older than ``T22 + status_request_s``
+    ask, at most once every ``status_request_s`` (0: never). Statuses are broadcasts, sent
+    once: a follower in a fade, or on a busy channel, can miss several in a row, and nothing
+    in Algorithm 2 asks again before the leader timeout makes it hold."""
+    every = protocol.status_request_s
+    if every <= 0.0:
+        return st, np.zeros(len(age), dtype=bool)
+    with np.errstate(invalid="ignore"):
+        late = age > np.asarray(timing.T22_s) + every
+    ask = late & (t - st.request_last + EPS >= every)
+    return replace(st, request_last=np.where(ask, t, st.request_last)), ask
+
+
+def answer_requests(st: ProtocolState, t: float, leaders: IntArray) -> ProtocolState:
+    """The leaders that received a status request broadcast their status at ``t`` (their
+    period's timer goes on from there, as after any status)."""
+    if not len(leaders):
+        return st
+    leaders = leaders[np.isfinite(st.status_due[leaders])]  # (only UAVs that lead)
+    due = st.status_due.copy()
+    due[leaders] = np.minimum(due[leaders], t)
+    return replace(st, status_due=due)
 
 
 def periodic_step(

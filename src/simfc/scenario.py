@@ -321,6 +321,10 @@ class ProtocolSection(_Model):
     goes out every ``beacon_s`` only while someone needs it (it knows a UAV other than its
     leader within the neighbour radius, or it manoeuvres), else once every idle period
     (``docs/model.md``, "Presence beacons on demand"); false: every ``beacon_s`` regardless.
+    A follower whose leader's last status is older than ``T22 + status_request_s`` asks its
+    leader for one (a unicast STATUS_REQUEST, again every ``status_request_s`` while none
+    comes), and the leader broadcasts its status at its next control period (0: never ask,
+    the paper's Algorithm 2; ``docs/model.md``, "Status requests").
     Sizes are the UDP payloads of the wire format (``docs/wire-format.md``).
     """
 
@@ -329,7 +333,9 @@ class ProtocolSection(_Model):
     beacon_s: lim.PeriodOrZero = 1.0
     beacon_fast_s: lim.PeriodOrZero = 0.2
     beacon_on_demand: bool = True
+    status_request_s: lim.PeriodOrZero = 2.0
     status_bytes: lim.Payload = 57
+    request_bytes: lim.Payload = 55
     location_bytes: lim.Payload = 55
     ping_bytes: lim.Payload = 64
 

@@ -73,7 +73,9 @@ class AgentStatus(Algorithm2):
         omega: FloatArray,
         manoeuvring: BoolArray | None = None,
         needed: BoolArray | None = None,
+        status_age: FloatArray | None = None,
     ) -> tuple[ProtocolState, Due]:
+        # (no status requests: when the leaders send is the agent's decision alone)
         send = self.decision & self.is_leader
         changed = protocol.state_changed(section, speed, omega, st)
         st = replace(

@@ -468,7 +468,8 @@ def separation_line(overrides: list[str]) -> str:
         f"within {f.threat_horizon_s:g} s, vertical resolution; clock phases spread over "
         f"{s.network.tick_spread_s * 1e3:g} ms. The paper's scheme: --set "
         "flocking.threat_scope=siblings --set network.channel.channel_plan=per-cluster --set "
-        "network.tick_spread_s=0."
+        "network.tick_spread_s=0 (and --set protocol.status_request_s=0: Algorithm 2 without "
+        "status requests)."
     )
 
 

@@ -122,6 +122,7 @@ class AgentCore:
         self.proto: protocol.ProtocolState | None = None
         self.manoeuvring: NDArray[np.bool_] | None = None
         self.beacon_needed: NDArray[np.bool_] | None = None
+        self.status_age: NDArray[np.float64] | None = None
         seed = sc.scenario.seed
         self._rng_protocol = stream(seed, "protocol", replica=i + 1)
         self.ping = (
@@ -175,6 +176,9 @@ class AgentCore:
         if not inbox:
             return
         self._elect_in += [(m.src, m.ref) for m in inbox if m.kind == MsgKind.ELECT]
+        if self.proto is not None and any(m.kind == MsgKind.STATUS_REQUEST for m in inbox):
+            # a follower asked for this leader's status: it goes out at the next period
+            self.proto = protocol.answer_requests(self.proto, t, np.zeros(1, dtype=np.int64))
         k = len(inbox)
         src = np.array([m.src for m in inbox], dtype=np.int64)
         got = knowledge.Inbox(
@@ -238,6 +242,7 @@ class AgentCore:
         man = separation.manoeuvring(row, self.sc.protocol.speed_threshold_mps, me)
         self.manoeuvring = man if self.rules.layer_scheme else None
         self.beacon_needed = separation.beacon_needed(row, man, me)
+        self.status_age = knowledge.status_age(self.rules, self.kn, t)[self.i : self.i + 1]
         return row
 
     def command(self, obs: Observation, t_mission: float | None, own_pos: FloatArray) -> FloatArray:
@@ -416,6 +421,7 @@ class AgentCore:
             om,
             self.manoeuvring,
             self.beacon_needed,
+            self.status_age,
         )
         threat = np.array(self.threat, dtype=np.int64)
         addressed = self.policy.address(

@@ -61,6 +61,7 @@ BODIES = {
     MsgKind.PING_REQUEST: PING_BODY,
     MsgKind.PING_REPLY: PING_BODY,
     MsgKind.ELECT: ELECT_BODY,
+    MsgKind.STATUS_REQUEST: STATE_BODY,  # the asking follower's state
 }
 SIZES = {kind: HEADER.size + body.size + TAG_BYTES for kind, body in BODIES.items()}
 

@@ -37,9 +37,16 @@ class MsgKind(IntEnum):
     PING_REPLY = 5
     ROUTING = 6  # OLSR-like HELLO / TC (counted apart from control messages)
     ELECT = 7  # a successor -> its cluster, its old and its new leader (re-election)
+    STATUS_REQUEST = 8  # follower -> its leader: no status for T22 + status_request_s
 
 
-CONTROL_KINDS = (MsgKind.STATUS, MsgKind.LOCATION, MsgKind.BEACON, MsgKind.ELECT)
+CONTROL_KINDS = (
+    MsgKind.STATUS,
+    MsgKind.LOCATION,
+    MsgKind.BEACON,
+    MsgKind.ELECT,
+    MsgKind.STATUS_REQUEST,
+)
 
 
 def _i64(n: int = 0) -> IntArray:

@@ -28,7 +28,7 @@ namespace simfc_ns3
 
 using namespace ns3;
 
-constexpr int kKinds = 8; // MsgKind values 0..7 (1..6 used)
+constexpr int kKinds = 9; // MsgKind values 0..8 (1..8 used)
 
 struct Params
 {
