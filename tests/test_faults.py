@@ -332,11 +332,11 @@ def test_every_backend_honours_the_loss(backend: str) -> None:
         assert offered * r0 - got > 4 * sigma  # far from what no loss would give
 
 
-def test_a_follower_that_hears_nothing_beacons_fast_so_the_others_hear_it() -> None:
+def test_a_follower_that_hears_nothing_beacons_so_the_others_hear_it() -> None:
     """A follower whose receptions are all lost (link loss 1.0 on it from 20 s to 30 s) has
-    heard no frame of its leader after 0.5 s (knowledge.leader_unheard): it beacons every
-    beacon_fast_s while deaf (the loss is on its receptions: the UAVs near it hear those
-    beacons); before and after it beacons at its idle or company rate."""
+    heard no frame of its leader after 0.5 s (knowledge.leader_unheard): alone on its ring,
+    it beacons every beacon_fast_s while deaf (the loss is on its receptions: the UAVs near it
+    hear those beacons); before, it beacons once per idle period."""
     from simfc.knowledge import LEADER_UNHEARD_S
     from simfc.world import build_world
 
@@ -357,13 +357,13 @@ def test_a_follower_that_hears_nothing_beacons_fast_so_the_others_hear_it() -> N
         if carry.comms.proto.beacon_last[f12] == t:  # a beacon left F12 in this period
             beacons.append(t)
     b = np.asarray(beacons)
-    deaf = b[(b >= 20 + LEADER_UNHEARD_S + 0.2) & (b < 30)]
-    gaps = np.diff(deaf)
     fast = s.protocol.beacon_fast_s
-    assert len(deaf) >= 0.8 * (10 - LEADER_UNHEARD_S) / fast
-    assert gaps.max() <= fast + 0.1 + 1e-9
+    deaf = b[(b >= 20 + LEADER_UNHEARD_S + 0.2) & (b < 30)]
+    assert len(deaf) >= 0.8 * (10 - LEADER_UNHEARD_S - 0.2) / fast
+    assert np.diff(deaf).max() <= fast + 0.1 + 1e-9
     calm = b[(b >= 5) & (b < 19)]
-    assert len(calm) < 0.3 * 14 / fast  # idle or company rate outside the window
+    assert len(calm) < 0.5 * 14 / s.protocol.beacon_s  # the idle period outside the window
+    assert np.diff(calm).min() > 2 * s.protocol.beacon_s
 
 
 def _deaf_f12(*extra: str) -> tuple[float, dict[str, Any], float]:

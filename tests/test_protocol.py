@@ -221,51 +221,60 @@ def test_a_beacon_is_needed_by_company_or_a_manoeuvre_not_by_ones_leader() -> No
     assert beacon_needed(obs, manoeuvring(obs, 1.0)).tolist() == [False, False, True, True]
 
 
-def test_a_follower_holding_for_want_of_its_leader_beacons_as_if_manoeuvring() -> None:
-    """A follower with no leader knowledge hovers while the formation flies on: with the
-    follower mask it counts as manoeuvring (fast beacons, needed); the root does not."""
+def test_a_follower_holding_or_deaf_needs_its_beacon_and_fast_when_alone() -> None:
+    """A follower with no leader knowledge hovers while the formation flies on, one whose
+    receiver hears nothing cannot know who comes near: both are unsure and need their beacon;
+    alone (no company) they count as manoeuvring (fast beacons: whoever comes must hear them
+    soon), with company they beacon at the plain rate (faster beacons would load a dense
+    channel that is losing frames already); the root never beacons."""
     from simfc.controllers.base import Observation
-    from simfc.separation import beacon_needed, manoeuvring
+    from simfc.separation import beacon_needed, manoeuvring, unsure
 
-    n = 3
+    n = 6
     obs = Observation(
         pos=np.zeros((n, 3)),
         vel=np.zeros((n, 3)),
-        has_leader=np.array([False, True, False]),  # the root; a follower; one holding
+        # root; follower; holding alone; deaf alone; holding with company; deaf with company
+        has_leader=np.array([False, True, False, True, False, True]),
         leader_pos=np.zeros((n, 3)),
         leader_vel=np.zeros((n, 3)),
         leader_omega=np.zeros(n),
         leader_age=np.zeros(n),
-        pair_i=np.zeros(0, dtype=np.int64),
-        pair_offset=np.zeros((0, 3)),
-        pair_vel=np.zeros((0, 3)),
-        pair_threat=np.zeros(0, bool),
+        pair_i=np.array([4, 5]),
+        pair_offset=np.ones((2, 3)),
+        pair_vel=np.zeros((2, 3)),
+        pair_threat=np.zeros(2, bool),
+        pair_leader=np.zeros(2, bool),
     )
-    follower = np.array([False, True, True])
-    assert manoeuvring(obs, 1.0).tolist() == [False, False, False]  # without the mask
-    man = manoeuvring(obs, 1.0, follower)
-    assert man.tolist() == [False, False, True]
-    assert beacon_needed(obs, man, follower).tolist() == [False, False, True]
+    follower = np.array([False, True, True, True, True, True])
+    deaf = np.array([False, False, False, True, False, True])
+    doubt = unsure(obs, follower, deaf)
+    assert doubt.tolist() == [False, False, True, True, True, True]
+    assert not manoeuvring(obs, 1.0).any()
+    man = manoeuvring(obs, 1.0, doubt)
+    assert man.tolist() == [False, False, True, True, False, False]
+    assert beacon_needed(obs, manoeuvring(obs, 1.0)).tolist() == [False] * 5 + [True]
+    assert beacon_needed(obs, man, doubt).tolist() == [False, False, True, True, True, True]
 
 
-def test_a_follower_asks_for_a_late_status_at_most_once_per_request_period() -> None:
+def test_a_follower_asks_for_a_late_status_and_backs_off() -> None:
     """request_step: a follower whose leader's last status is older than T22 +
-    status_request_s asks, then again only every status_request_s; a fresh one, a UAV
-    without a leader (NaN) and status_request_s = 0 never ask."""
+    status_request_s asks, then again every s up to 3 s late, then backing off (5 s, 9 s
+    late...); a fresh one, a UAV without a leader (NaN) and status_request_s = 0 never ask."""
     timing = TimingSection(T21_s=3.0, T22_s=5.0)
     proto = ProtocolSection(status_request_s=2.0)
     rng = np.random.default_rng(0)
     st = protocol.init(timing, proto, np.zeros(3, bool), np.zeros(3), np.zeros(3), rng)
     periods = protocol.Periods.of(timing)
     asked = []
-    for k in range(60):
+    for k in range(200):
         t = 10.0 + k * T0
         age = np.array([7.5 + k * T0, 1.0, np.nan])  # late and growing; fresh; no leader
         st, ask = protocol.request_step(periods, proto, st, t, age)
         assert not ask[1] and not ask[2]
         if ask[0]:
             asked.append(round(t, 6))
-    assert asked == [10.0, 12.0, 14.0]
+    assert asked == [10.0, 12.0, 14.0, 16.0, 18.5, 23.5]  # lateness 0.5 2.5 4.5 6.5 9 14
     off = ProtocolSection(status_request_s=0.0)
     _, ask = protocol.request_step(periods, off, st, 20.0, np.array([99.0, 99.0, 99.0]))
     assert not ask.any()

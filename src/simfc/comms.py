@@ -330,9 +330,10 @@ class Comms(FaultsMixin):
             self.kn, obs, j = knowledge.observe(self.rules, self.kn, t, own_est, state.vel)
             self._count_ages(obs)
         ti, tj = knowledge.threat_pairs(obs, j)
-        man = separation.manoeuvring(obs, self.sc.protocol.speed_threshold_mps, self.has_leader)
-        if link is not None:  # the leaders' link-layer beacons sampled: who hears nothing
-            man |= knowledge.leader_unheard(self.rules, self.kn, t)
+        # with the leaders' link-layer beacons sampled: the followers that hear nothing
+        deaf = None if link is None else knowledge.leader_unheard(self.rules, self.kn, t)
+        doubt = separation.unsure(obs, self.has_leader, deaf)
+        man = separation.manoeuvring(obs, self.sc.protocol.speed_threshold_mps, doubt)
         return Sensed(
             observation=obs,
             own_est=own_est,
@@ -341,7 +342,7 @@ class Comms(FaultsMixin):
             inbox=inbox,
             manoeuvring=man if self.rules.layer_scheme else None,
             status_age=None if self.ideal else knowledge.status_age(self.rules, self.kn, t),
-            beacon_needed=separation.beacon_needed(obs, man, self.has_leader),
+            beacon_needed=separation.beacon_needed(obs, man, doubt),
             link_rss=link,
         )
 

@@ -171,15 +171,23 @@ def request_step(
 ) -> tuple[ProtocolState, BoolArray]:
     """Status requests at ``t``: the followers whose leader's last status is ``age`` old
     (``(n,)``, NaN for rows that have no leader) and older than ``T22 + status_request_s``
-    ask, at most once every ``status_request_s`` (0: never). Statuses are broadcasts, sent
-    once: a follower in a fade, or on a busy channel, can miss several in a row, and nothing
-    in Algorithm 2 asks again before the leader timeout makes it hold."""
+    ask, then again at lateness ``s``, ``2 s``, ``3 s``, then ``5 s``, ``9 s``, ``17 s``...
+    (``s = status_request_s``; 0: never ask): the requests back off like any retry on a
+    shared medium once four went unanswered. Statuses are sent
+    once, as broadcasts: a follower in a fade, or on a busy channel, can miss several in a
+    row, and nothing in Algorithm 2 asks again before the leader timeout makes it hold."""
     every = protocol.status_request_s
     if every <= 0.0:
         return st, np.zeros(len(age), dtype=bool)
     with np.errstate(invalid="ignore"):
-        late = age > np.asarray(timing.T22_s) + every
-    ask = late & (t - st.request_last + EPS >= every)
+        late = age - (np.asarray(timing.T22_s) + every)  # how late the status is (s)
+        before = late - (t - st.request_last)  # how late it was at the last request
+        first = ~(before >= -EPS)  # no request yet in this drought
+        # then every s up to 3 s late (the election's 15 s timeout by default), then
+        # backing off: at lateness 0, s, 2 s, 3 s, 5 s, 9 s, 17 s... (a saturated channel
+        # that loses statuses must not be flooded with requests for them)
+        again = late + EPS >= np.maximum(before + every, 2.0 * before - 2.0 * every)
+        ask = (late >= -EPS) & (first | again)
     return replace(st, request_last=np.where(ask, t, st.request_last)), ask
 
 

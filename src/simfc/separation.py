@@ -120,33 +120,52 @@ def closest_approach(
     return offset + rel_vel * t_star[:, None]
 
 
+def company(obs: Observation) -> BoolArray:
+    """``(n,)`` rows that know a UAV other than their leader within the neighbour radius (a
+    pair of their observation)."""
+    nb = obs.pair_i if obs.pair_leader is None else obs.pair_i[~obs.pair_leader]
+    return np.bincount(nb, minlength=obs.n) > 0
+
+
+def unsure(obs: Observation, follower: BoolArray, deaf: BoolArray | None = None) -> BoolArray:
+    """``(n,)`` followers unsure of their surroundings: holding for want of leader knowledge
+    (``follower``: the rows that have a leader; a holding one hovers while the formation flies
+    on), or ``deaf`` (:func:`simfc.knowledge.leader_unheard`: their receiver hears nothing, so
+    they cannot know who comes near, but their own beacons still reach them)."""
+    out = follower & ~obs.has_leader
+    return out if deaf is None else out | (follower & deaf)
+
+
 def manoeuvring(
-    obs: Observation, threshold_mps: float, follower: BoolArray | None = None
+    obs: Observation, threshold_mps: float, unsure_rows: BoolArray | None = None
 ) -> BoolArray:
     """``(n,)`` followers whose horizontal velocity is more than ``threshold_mps`` off their
     leader's known velocity (they fly through the formation, not with it), or that have a
-    threat (both of a closing pair must hear each other often), or that hold where they are
-    for want of leader knowledge (``follower``: the rows that have a leader; a holding one
-    hovers while the formation flies on, so the UAVs that come by must hear it: a sibling of
-    a follower that lost its leader's statuses otherwise flies into it unheard)."""
+    threat (both of a closing pair must hear each other often), or that are unsure of their
+    surroundings (:func:`unsure`) and know nobody near: whoever comes must hear them soon.
+    An unsure follower with company beacons at the plain rate (:func:`beacon_needed`): in a
+    dense swarm on a channel that is losing frames already, faster beacons would load it
+    further."""
     dv = obs.vel[:, :2] - obs.leader_vel[:, :2]
     off = obs.has_leader & (dot_rows(dv, dv) > threshold_mps * threshold_mps)
     threatened = np.bincount(obs.pair_i[obs.pair_threat], minlength=obs.n) > 0
     out = off | (obs.has_leader & threatened)
-    if follower is not None:
-        out |= follower & ~obs.has_leader
+    if unsure_rows is not None:
+        out = out | (unsure_rows & ~company(obs))
     return out
 
 
 def beacon_needed(
-    obs: Observation, manoeuvres: BoolArray, follower: BoolArray | None = None
+    obs: Observation, manoeuvres: BoolArray, unsure_rows: BoolArray | None = None
 ) -> BoolArray:
     """``(n,)`` followers whose presence beacon someone needs now: they know a UAV other than
-    their leader within the neighbour radius (a pair of their observation; its beacons let it
-    range them), or they manoeuvre (``manoeuvres``, :func:`manoeuvring`: the UAVs they pass
-    must hear them; with ``follower``, the rows that have a leader, a holding one too). The
+    their leader within the neighbour radius (:func:`company`; its beacons let it range them),
+    or they manoeuvre (``manoeuvres``, :func:`manoeuvring`: the UAVs they pass must hear
+    them), or they are unsure of their surroundings (``unsure_rows``, :func:`unsure`). The
     others beacon once every idle period only (:func:`simfc.protocol.beacon_idle_s`)."""
-    nb = obs.pair_i if obs.pair_leader is None else obs.pair_i[~obs.pair_leader]
-    company = np.bincount(nb, minlength=obs.n) > 0
-    mine = obs.has_leader if follower is None else (obs.has_leader | follower)
-    return mine & (company | manoeuvres)
+    need = company(obs) | manoeuvres
+    mine = obs.has_leader
+    if unsure_rows is not None:
+        need = need | unsure_rows
+        mine = mine | unsure_rows
+    return mine & need

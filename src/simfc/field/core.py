@@ -238,10 +238,10 @@ class AgentCore:
         ti, tj = knowledge.threat_pairs(obs, pj)
         self.threat = [int(j) for j in tj[ti == self.i]]
         row = observation_row(obs, self.i)
-        me = self.has_leader_all[self.i : self.i + 1]
-        man = separation.manoeuvring(row, self.sc.protocol.speed_threshold_mps, me)
+        doubt = separation.unsure(row, self.has_leader_all[self.i : self.i + 1])
+        man = separation.manoeuvring(row, self.sc.protocol.speed_threshold_mps, doubt)
         self.manoeuvring = man if self.rules.layer_scheme else None
-        self.beacon_needed = separation.beacon_needed(row, man, me)
+        self.beacon_needed = separation.beacon_needed(row, man, doubt)
         self.status_age = knowledge.status_age(self.rules, self.kn, t)[self.i : self.i + 1]
         return row
 
