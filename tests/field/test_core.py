@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import pytest
 
 from simfc import sensing
 from simfc.controllers.base import Observation
@@ -160,3 +161,30 @@ def test_intended_receivers_follow_the_simulator() -> None:
     )
     assert AgentCore(paper, 2).recipients(Outgoing(MsgKind.BEACON)) == [3]
     assert AgentCore(sc, 0).recipients(Outgoing(MsgKind.STATUS, 1)) == [1]
+
+
+def test_a_field_leader_answers_a_status_request_and_a_late_follower_asks() -> None:
+    """The field core runs the same status requests as the simulator: a leader agent that
+    received a STATUS_REQUEST broadcasts its status at its next period (not on its T22 timer);
+    a follower agent whose leader's last status is older than T22 + status_request_s sends a
+    STATUS_REQUEST to its leader (by unicast), none while its statuses are fresh."""
+    sc = validate({**RAW, "flocking": {**RAW["flocking"], "controller": "simfc"}})
+    lead = AgentCore(sc, 0)  # L11
+    lead.start_protocol(0.0, 10.0)
+    assert MsgKind.STATUS in [m.kind for m in lead.due(0.0, 10.0, False)]  # take-off
+    assert MsgKind.STATUS not in [m.kind for m in lead.due(1.0, 10.0, False)]
+    lead.absorb(1.1, np.zeros(3), [Received(MsgKind.STATUS_REQUEST, 2, t_sent=1.05, t_arrive=1.1)])
+    assert MsgKind.STATUS in [m.kind for m in lead.due(1.2, 10.0, False)]
+    f11 = AgentCore(sc, 2)  # F11, led by L11
+    f11.start_protocol(0.0, 10.0)
+    status = Received(MsgKind.STATUS, 0, (0.0, 0.0, 100.0), (10.0, 0.0, 0.0), 0.0, 0.0, 0.01)
+    f11.absorb(0.1, np.array([20.0, 0.0, 90.0]), [status])
+    asked = []
+    for k in range(2, 120):
+        t = k * 0.1
+        f11.observe(t, np.array([20.0 + t * 10.0, 0.0, 90.0]), np.array([10.0, 0.0, 0.0]))
+        out = f11.due(t, 10.0, False)
+        asked += [(round(t, 1), m.dst) for m in out if m.kind == MsgKind.STATUS_REQUEST]
+    late = sc.timing.T22_s + sc.protocol.status_request_s
+    assert asked and asked[0][0] >= late and all(dst == 0 for _, dst in asked)
+    assert [t for t, _ in asked][:2] == pytest.approx([asked[0][0], asked[0][0] + 2.0])

@@ -52,6 +52,7 @@ KINDS = [
     MsgKind.PING_REQUEST,
     MsgKind.PING_REPLY,
     MsgKind.ELECT,
+    MsgKind.STATUS_REQUEST,
 ]
 
 
