@@ -40,7 +40,7 @@ from simfc.network.topology import RadioTopology
 from simfc.pingall import PingAll
 from simfc.rng import DrawAhead, stream
 from simfc.scenario import Scenario
-from simfc.swarm import Hierarchy, SwarmState
+from simfc.swarm import Hierarchy, SwarmState, layer_altitudes
 from simfc.vec import unique_ints
 
 FloatArray = NDArray[np.float64]
@@ -103,6 +103,15 @@ class Comms(FaultsMixin):
         self.is_leader = np.zeros(n, dtype=bool)
         self.is_leader[self.h.parent[self.has_leader]] = True
         self.ideal = sc.sensing.mode == "ideal"
+        # each UAV's layer altitude (its barometric offset from it is known to it), for the
+        # hold of a UAV hemmed in vertically, where the fixes tell a threat's bearing
+        self.z_ref = np.concatenate(
+            [
+                layer_altitudes(s.swarm, h.depth)[h.layer - 1]
+                for s, h in zip(scenarios, hierarchies, strict=True)
+            ]
+        )
+        self.hold_hemmed = separation.hold_when_hemmed(sc.sensing, sc.flocking)
         topos = [
             RadioTopology.build(h, s.network.channel)
             for h, s in zip(hierarchies, scenarios, strict=True)
@@ -329,6 +338,8 @@ class Comms(FaultsMixin):
                 link = self._ap_beacons(t, state)
             self.kn, obs, j = knowledge.observe(self.rules, self.kn, t, own_est, state.vel)
             self._count_ages(obs)
+        if self.hold_hemmed:
+            obs = replace(obs, layer_dz=state.pos[:, 2] - self.z_ref)
         ti, tj = knowledge.threat_pairs(obs, j)
         # with the leaders' link-layer beacons sampled: the followers that hear nothing
         deaf = None if link is None else knowledge.leader_unheard(self.rules, self.kn, t)

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from simfc.scenario import FlockingSection
+from simfc.scenario import FlockingSection, SensingSection
 from simfc.vec import dot_rows
 
 if TYPE_CHECKING:
@@ -169,3 +169,17 @@ def beacon_needed(
         need = need | unsure_rows
         mine = mine | unsure_rows
     return mine & need
+
+
+def hold_when_hemmed(sensing: SensingSection, flocking: FlockingSection) -> bool:
+    """May a UAV hemmed in by threats above and below hold its altitude (else it goes back to
+    its layer, :func:`simfc.controllers.simfc.vertical_resolution`)? Where the fixes tell a
+    threat's bearing at the threat radius (ideal sensing, or ``BEARING_BLIND`` bearing sigmas
+    below ``r_t``): the horizontal separation then sorts out what holding leaves. With fixes
+    20 m off it cannot, and a hold keeps the +-dz levels crowded (``docs/safety.md``: the
+    poor-GNSS circle's collisions tripled with the hold, the 200-UAV circle's went to 0)."""
+    from simfc.sensing import BEARING_BLIND, bearing_sigma_m
+
+    if sensing.mode == "ideal":
+        return True
+    return BEARING_BLIND * bearing_sigma_m(sensing.gnss) < threat_radius(flocking)

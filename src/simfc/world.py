@@ -85,6 +85,7 @@ def build_world(scenario: Scenario) -> World:
         params=replace(
             FlockingParams.from_section(scenario.flocking),
             dz_max=vertical_room(scenario.flocking, alt),
+            alt_gain=scenario.vehicle.altitude_gain_per_s,
         ),
         leader=h.leader_of(),
         has_leader=h.parent >= 0,

@@ -86,6 +86,33 @@ def test_never_toward_a_threat_above_or_below() -> None:
     assert _vr([0.0, -2.0, 2.0], [1, 1, 1], [3.0, 8.0, 8.0])[0] == 0.0
 
 
+def test_hemmed_in_it_holds_its_altitude_where_it_may() -> None:
+    """Threats above and below: with its offset from its layer known (layer_dz, where the
+    fixes tell bearings) a UAV holds that altitude (the altitude-hold gain times the offset,
+    within the room); not hemmed in, or without layer_dz, the rule is as before."""
+    pi = np.zeros(3, dtype=INT)
+    dz, rank, dist = np.array([0.0, -2.0, 2.0]), np.ones(3, INT), np.array([3.0, 8.0, 8.0])
+    th = np.ones(3, bool)
+    held = vertical_resolution(1, pi, dz, rank, th, 3.0, dist, np.array([2.5]), 1.0)
+    assert held[0] == 2.5  # 2.5 m above its layer: stays there
+    assert vertical_resolution(1, pi, dz, rank, th, 3.0, dist, np.array([2.5]), 2.0)[0] == 3.0
+    assert vertical_resolution(1, pi, dz, rank, th, 3.0, dist, np.array([-1.0]), 1.0)[0] == -1.0
+    assert vertical_resolution(1, pi, dz, rank, th, 3.0, dist)[0] == 0.0  # back to its layer
+    # a threat above only: the other side, whatever layer_dz says
+    one = vertical_resolution(1, pi[:2], dz[:2], rank[:2], th[:2], 3.0, dist[:2], np.array([2.5]))
+    assert one[0] == -3.0
+
+
+def test_the_hemmed_hold_is_on_where_the_fixes_tell_a_threats_bearing() -> None:
+    from simfc.separation import hold_when_hemmed
+
+    fl = sc.FlockingSection()
+    assert hold_when_hemmed(SensingSection(), fl)  # a consumer receiver: 2 sigma 4.5 m < r_t
+    poor = SensingSection(gnss=GnssSection(bias_sigma_m=20.0, noise_sigma_m=10.0))
+    assert not hold_when_hemmed(poor, fl)
+    assert hold_when_hemmed(SensingSection(mode="ideal", gnss=poor.gnss), fl)
+
+
 def test_the_nearest_threat_outweighs_farther_ones() -> None:
     # two far level threats say down, one near level threat says up: up
     assert _vr([0.0, 0.0, 0.0], [1, -1, -1], [2.0, 9.0, 9.0])[0] == 3.0

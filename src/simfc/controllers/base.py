@@ -45,6 +45,8 @@ class FlockingParams:
             annulus (:meth:`simfc.formation.Envelope.of`): a follower pushed out by a steady
             drift settles where the potential's pull balances it, ``drift / (2 k1)`` beyond
             the band's edge, which must still be inside [r1, r2].
+        alt_gain: the vehicles' altitude-hold gain (1/s, ``vehicle.altitude_gain_per_s``): a
+            vertical command of ``v`` m/s holds a UAV ``v / alt_gain`` m off its layer.
     """
 
     r1: float
@@ -58,6 +60,7 @@ class FlockingParams:
     horizon_s: float = 0.0
     band_in: float = 0.0
     band_out: float = 0.0
+    alt_gain: float = 1.0
 
     @property
     def band(self) -> tuple[float, float]:
@@ -112,6 +115,9 @@ class Observation:
             them takes the upper side in a vertical resolution.
         pair_leader: ``(p,)`` j is i's own leader (None: never), which flies its own path and
             does not give way to its followers: i takes the whole of a closing speed.
+        layer_dz: ``(n,)`` own (barometric) altitude minus one's layer's (m), where a UAV
+            hemmed in by threats above and below may hold where it is (None: it may not,
+            :func:`simfc.controllers.simfc.vertical_resolution`).
     """
 
     pos: FloatArray
@@ -127,6 +133,7 @@ class Observation:
     pair_threat: BoolArray
     pair_rank: IntArray | None = None
     pair_leader: BoolArray | None = None
+    layer_dz: FloatArray | None = None
 
     @property
     def n(self) -> int:
@@ -151,6 +158,7 @@ class Observation:
             pair_threat=self.pair_threat[sel],
             pair_rank=None if self.pair_rank is None else self.pair_rank[sel],
             pair_leader=None if self.pair_leader is None else self.pair_leader[sel],
+            layer_dz=None if self.layer_dz is None else self.layer_dz[r],
         )
 
 

@@ -167,6 +167,8 @@ def vertical_resolution(
     threat: BoolArray,
     dz_max: float,
     distance: FloatArray | None = None,
+    layer_dz: FloatArray | None = None,
+    gain: float = 1.0,
 ) -> FloatArray:
     """The vertical command ``(n,)`` (m/s) that resolves threats vertically, as TCAS does.
 
@@ -177,9 +179,13 @@ def vertical_resolution(
     ``rank`` (+1: i takes the upper side; both UAVs of a pair agree on it). Row i goes to the
     side of the vote of its threats weighted by ``1 / distance^2`` (nearest first), but never
     toward a threat already above (or below) it: then it takes the other side if that is
-    free, else stays on its layer. The dynamics add ``dz_max`` times the side to the
-    altitude hold (with the default gain of 1/s the UAV settles that many metres off its
-    layer) and it goes back when the threats are gone.
+    free. Hemmed in by threats both above and below, it holds the altitude it has where
+    ``layer_dz`` (its offset from its layer) is given, with the altitude-hold ``gain``: going
+    back to its layer can be toward one of them, and two UAVs that had parted to either side
+    of their layer then meet on it; else (``layer_dz`` None) it goes back to its layer. The
+    dynamics add ``dz_max`` times the side to the altitude hold (with the default gain of 1/s
+    the UAV settles that many metres off its layer) and it goes back when the threats are
+    gone.
     """
     out = np.zeros(n)
     if dz_max <= 0.0 or not np.any(threat):
@@ -195,6 +201,9 @@ def vertical_resolution(
     want = np.where((want > 0) & above, np.where(below, 0.0, -1.0), want)
     want = np.where((want < 0) & below, np.where(above, 0.0, 1.0), want)
     out[:] = dz_max * want
+    if layer_dz is not None:
+        hemmed = above & below
+        out[hemmed] = np.clip(gain * layer_dz[hemmed], -dz_max, dz_max)
     return out
 
 
@@ -247,6 +256,8 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
             obs.pair_threat,
             params.dz_max,
             norm_rows(obs.pair_offset),
+            obs.layer_dz,
+            params.alt_gain,
         )
     # rows without leader knowledge (the root, a lost follower) hold horizontally; their
     # vertical resolution stands (the loop gives the root its path)

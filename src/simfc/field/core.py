@@ -238,6 +238,8 @@ class AgentCore:
         ti, tj = knowledge.threat_pairs(obs, pj)
         self.threat = [int(j) for j in tj[ti == self.i]]
         row = observation_row(obs, self.i)
+        if separation.hold_when_hemmed(self.sc.sensing, self.sc.flocking):
+            row = replace(row, layer_dz=np.array([float(own_pos[2]) - self.z_ref]))
         doubt = separation.unsure(row, self.has_leader_all[self.i : self.i + 1])
         man = separation.manoeuvring(row, self.sc.protocol.speed_threshold_mps, doubt)
         self.manoeuvring = man if self.rules.layer_scheme else None
