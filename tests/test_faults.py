@@ -332,24 +332,30 @@ def test_every_backend_honours_the_loss(backend: str) -> None:
         assert offered * r0 - got > 4 * sigma  # far from what no loss would give
 
 
+def _deaf_f12_start(until_s: float, *extra: str) -> tuple[Any, int, Any, Any]:
+    """The paper's line (40 s) with every reception of F12 lost from 20 s to ``until_s``: the
+    scenario, F12's index and the run's first ``(sim, carry)``."""
+    s = sc.load(
+        "line",
+        [
+            "scenario.duration_s=40",
+            f'faults.link=[{{loss = 1.0, uavs = ["F12"], from_s = 20, until_s = {until_s}}}]',
+            *extra,
+        ],
+    )
+    w = build_world(s)
+    sim, carry = loop.init([w])
+    return s, w.hierarchy.ids.index("F12"), sim, carry
+
+
 def test_a_follower_that_hears_nothing_beacons_so_the_others_hear_it() -> None:
     """A follower whose receptions are all lost (link loss 1.0 on it from 20 s to 30 s) has
     heard no frame of its leader after 0.5 s (knowledge.leader_unheard): alone on its ring,
     it beacons every beacon_fast_s while deaf (the loss is on its receptions: the UAVs near it
     hear those beacons); before, it beacons once per idle period."""
     from simfc.knowledge import LEADER_UNHEARD_S
-    from simfc.world import build_world
 
-    s = sc.load(
-        "line",
-        [
-            "scenario.duration_s=40",
-            'faults.link=[{loss = 1.0, uavs = ["F12"], from_s = 20, until_s = 30}]',
-        ],
-    )
-    w = build_world(s)
-    f12 = w.hierarchy.ids.index("F12")
-    sim, carry = loop.init([w])
+    s, f12, sim, carry = _deaf_f12_start(30.0)
     beacons: list[float] = []
     while carry.k < sim.steps:
         t = carry.k * sim.T0
@@ -369,17 +375,7 @@ def test_a_follower_that_hears_nothing_beacons_so_the_others_hear_it() -> None:
 def _deaf_f12(*extra: str) -> tuple[float, dict[str, Any], float]:
     """F12 hears nothing from 20 s to 28 s: the oldest its leader knowledge got, the run's
     metrics, T22 + status_request_s."""
-    s = sc.load(
-        "line",
-        [
-            "scenario.duration_s=40",
-            'faults.link=[{loss = 1.0, uavs = ["F12"], from_s = 20, until_s = 28}]',
-            *extra,
-        ],
-    )
-    w = build_world(s)
-    f12 = w.hierarchy.ids.index("F12")
-    sim, carry = loop.init([w])
+    s, f12, sim, carry = _deaf_f12_start(28.0, *extra)
     oldest = 0.0
     while carry.k < sim.steps:
         carry = loop.step(sim, carry)

@@ -103,6 +103,7 @@ class AgentCore:
         self.has_leader_all = h.parent >= 0
         self.children = [int(c) for c in h.children(i)]
         self.z_ref = float(self.world.z_ref[i])
+        self._hold_hemmed = separation.hold_when_hemmed(self.sc.sensing, self.sc.flocking)
         self.kn = sensing.Knowledge.empty(self.n)
         self.neighbor_timeout_s = float(knowledge.neighbor_timeout_s(sc, sc.timing.T1_s))
         self.rules = knowledge.Rules.build(
@@ -238,7 +239,7 @@ class AgentCore:
         ti, tj = knowledge.threat_pairs(obs, pj)
         self.threat = [int(j) for j in tj[ti == self.i]]
         row = observation_row(obs, self.i)
-        if separation.hold_when_hemmed(self.sc.sensing, self.sc.flocking):
+        if self._hold_hemmed:
             row = replace(row, layer_dz=np.array([float(own_pos[2]) - self.z_ref]))
         doubt = separation.unsure(row, self.has_leader_all[self.i : self.i + 1])
         man = separation.manoeuvring(row, self.sc.protocol.speed_threshold_mps, doubt)
