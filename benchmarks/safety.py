@@ -172,8 +172,6 @@ def main() -> None:
     jobs = []
     for name, base, ov in cases:
         seeds = list(range(1, a.seeds + 1))
-        if "1000" in name:
-            seeds = seeds[: max(1, a.seeds // 4)]
         jobs.append((name, base, ov, seeds, duration, a.scheme))
     print(f"scheme {a.scheme}; outside = worst pair's fraction outside [r1, r2] after warm-up")
     print(

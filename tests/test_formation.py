@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from simfc.errors import InputError
 from simfc.formation import Envelope, ring_layout
-from simfc.scenario import FlockingSection, SwarmSection
+from simfc.scenario import ChannelSection, FlockingSection, SwarmSection
 from simfc.separation import hears_beacon, neighbor_ok, threat_radius
 from simfc.swarm import build_hierarchy, initial_positions, layer_altitudes
 
@@ -54,12 +54,29 @@ def test_generated_start_formations_are_inside_the_annulus(
         assert exc.field == "swarm" and "r2_m" in str(exc) and "\n" not in str(exc)
 
 
-@pytest.mark.parametrize("n", [5, 9, 10, 30, 100, 200])
+@pytest.mark.parametrize("n", [5, 9, 10, 30, 100, 200, 400, 1000])
 def test_a_size_alone_gives_a_hierarchy_that_fits(n: int) -> None:
     section = SwarmSection(size=n)
     check_formation(section, FlockingSection())
     h = build_hierarchy(section, FlockingSection())
     assert h.n == n and int(np.sum(h.parent < 0)) == 1
+    # no layer below the backbone puts more UAVs on its channel than it carries
+    assert np.bincount(h.layer)[2:].max() <= ChannelSection().per_layer_max_uavs
+
+
+@pytest.mark.parametrize(("n", "cap"), [(1000, 200), (1000, 300), (600, 150), (1200, 250)])
+def test_big_sizes_taper_the_deep_layers_to_the_channel_bound(n: int, cap: int) -> None:
+    """Past what an even shape can keep under the bound, the deep layers thin out to one
+    follower per leader: every layer within ``cap``, the tree exactly ``n`` UAVs."""
+    h = build_hierarchy(
+        SwarmSection(size=n), FlockingSection(), ChannelSection(per_layer_max_uavs=cap)
+    )
+    counts = np.bincount(h.layer)[1:]
+    assert h.n == n and counts[1:].max() <= cap
+    leaders = np.bincount(h.parent[h.parent >= 0], minlength=h.n)
+    # a tapered layer: each of its leaders has one follower
+    deep = h.layer == h.depth
+    assert np.all(leaders[h.parent[deep]] == 1)
 
 
 def test_nine_uavs_alone_are_the_papers_swarm() -> None:
@@ -133,9 +150,9 @@ def test_neighbour_scopes() -> None:
 
 
 def test_a_size_too_big_for_the_layout_is_refused_in_one_line() -> None:
-    """1,000 UAVs at r2 = 70 m: with clusters apart no tree fits, and interleaved ones would put
-    more than ``per_layer_max_uavs`` on one layer's channel (or do not fit the greedy layout)."""
+    """2,000 UAVs at r2 = 70 m: with clusters apart no tree fits, and interleaved ones, even
+    tapered to eight layers, would put more than ``per_layer_max_uavs`` on one layer's channel."""
     with pytest.raises(InputError) as err:
-        build_hierarchy(SwarmSection(size=1000), FlockingSection())
+        build_hierarchy(SwarmSection(size=2000), FlockingSection())
     text = str(err.value)
     assert err.value.field == "swarm.size" and "per_layer_max_uavs" in text and "\n" not in text

@@ -359,7 +359,7 @@ class ChannelSection(_Model):
     queue_packets: lim.QueueLength = 50
     cluster_channels: list[int] | None = None
     channel_plan: Literal["auto", "per-layer", "per-cluster"] = "auto"
-    per_layer_max_uavs: Annotated[int, Field(ge=1)] = 500
+    per_layer_max_uavs: Annotated[int, Field(ge=1)] = 200
     backbone_channel: int = 1
     hello_s: lim.RoutingPeriod = 2.0
     tc_s: lim.RoutingPeriod = 5.0

@@ -245,6 +245,17 @@ def auto_shape(
             except InputError:
                 continue
             return shape
+    if interleave and max_layer_uavs:
+        # no even shape keeps every layer's channel within its bound: taper the deep layers
+        for shape in _tapered_shapes(size, max_layer_uavs):
+            ids, parent, layer = _cut(*_from_shape(shape), size)
+            par, lay = np.asarray(parent, dtype=np.int64), np.asarray(layer, dtype=np.int64)
+            z = (-layer_step_m * (lay - 1.0)).astype(np.float64)
+            try:
+                interleaved_positions(par, lay, z, 0, env, tuple(ids))
+            except InputError:
+                continue
+            return shape
     shared = (
         f", with interleaved clusters at most {max_layer_uavs} UAVs per layer (the channel a "
         "layer shares: network.channel.per_layer_max_uavs)"
@@ -257,6 +268,32 @@ def auto_shape(
         f"leader fits {size} UAVs inside [r1, r2]{shared} (raise flocking.r2_m or lower "
         "flocking.r1_m, or give swarm.shape)",
     )
+
+
+def _tapered_shapes(size: int, max_layer_uavs: int) -> list[list[int]]:
+    """Shapes for ``size`` UAVs whose layers grow by up to ``b`` followers per leader until the
+    next would hold more than ``max_layer_uavs``, then by fewer (one follower per leader at
+    least: a layer of single followers, each below its leader). One per depth, the shallowest
+    first; within a depth the most even (least ``max(backbone, b)``), then the fewest UAVs cut."""
+    out = []
+    for depth in range(3, MAX_DEPTH + 1):
+        best: tuple[int, int, list[int]] | None = None
+        for b in range(2, MAX_BRANCHING + 1):
+            for backbone in range(1, min(MAX_BRANCHING + 1, max_layer_uavs) + 1):
+                shape, count, total = [backbone], backbone, backbone
+                for _ in range(depth - 1):
+                    branch = max(1, min(b, max_layer_uavs // count))
+                    shape.append(branch)
+                    count *= branch
+                    total += count
+                if total < size or count > max_layer_uavs:
+                    continue
+                key = (max(backbone, b), total)
+                if best is None or key < best[:2]:
+                    best = (*key, shape)
+        if best is not None:
+            out.append(best[2])
+    return out
 
 
 def _cut(

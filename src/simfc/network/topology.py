@@ -33,7 +33,8 @@ DEFAULT_5G_CHANNELS = (36, 40, 44, 48, 149, 153, 157, 161)
 def plan_of(section: ChannelSection, hierarchy: Hierarchy) -> str:
     """The channel plan in force: ``"auto"`` is per-layer while no layer below the backbone
     holds more than ``per_layer_max_uavs`` UAVs (one 5 GHz channel then carries the layer's
-    presence beacons in about a tenth of its airtime), per-cluster beyond."""
+    frames in about a third of its airtime: 196 UAVs kept a channel ~35 % busy, 500 made it
+    ~90 % busy and the flock failed), per-cluster beyond."""
     if section.channel_plan != "auto":
         return section.channel_plan
     counts = np.bincount(hierarchy.layer)[2:]
