@@ -78,7 +78,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--clock", choices=["wall", "cpu"], default="wall", help="rates from wall or CPU time"
     )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes the swarms are sharded over (above 1: rates from wall time)",
+    )
     args = parser.parse_args(argv)
+    if args.workers < 1:
+        parser.error("--workers: must be at least 1")
+    clock_name = "wall" if args.workers > 1 else args.clock
     overrides = ["scenario.duration_s=60"] + ([] if args.pingall else ["pingall.enabled=false"])
     rng = np.random.default_rng(0)
     print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}")
@@ -92,22 +101,22 @@ def main(argv: list[str] | None = None) -> int:
         for R in args.swarms:
             repeats = 1 if args.quick else args.repeats
             if kind == "flock":
-                env = FlockVectorEnv(R, "line", overrides, residual=True)
-                agents = env.core.A
+                env = FlockVectorEnv(R, "line", overrides, residual=True, workers=args.workers)
+                agents = len(env.agent_ids)
 
                 def act(env=env):
                     return rng.uniform(-0.7, 0.7, env.action_space.shape)
             else:
-                env = BroadcastVectorEnv(R, "line", overrides)
+                env = BroadcastVectorEnv(R, "line", overrides, workers=args.workers)
                 agents = 1
 
                 def act(env=env):
                     return (rng.random(env.action_space.shape) < 0.1).astype(np.int8)
 
-            episode = env.core.episodes.steps
+            episode = env.episode_steps
             steps = args.steps or (20 if args.quick else episode - 3 - 1)
             wall, cpu = time_env(env, steps, 3, act, repeats)
-            clock = cpu if args.clock == "cpu" else wall
+            clock = cpu if clock_name == "cpu" else wall
             rate = R * agents * steps / clock
             uav = R * UAVS * steps / clock
             print(
@@ -117,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
             if kind == "flock" and R == 1024:
                 met = rate >= TARGET
             env.close()
+    print(f"clock: {clock_name}; workers: {args.workers} (each a process with its own batch)")
     print("VMAS (quoted, this CPU): " + ", ".join(f"{k}: {v:,.0f}" for k, v in VMAS.items()))
     if met is None:
         print("target (1,024 swarms, flocking env): not measured")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import replace
+from functools import partial
 from typing import Any, ClassVar
 
 import gymnasium
@@ -31,6 +32,7 @@ from numpy.typing import NDArray
 
 from simfc import protocol
 from simfc.envs.core import Episodes, ScenarioLike, draw_seeds, load_scenario
+from simfc.envs.shards import ShardedCore
 from simfc.errors import InputError
 from simfc.messaging import Algorithm2, Due
 from simfc.network.base import MsgKind
@@ -162,6 +164,9 @@ class BroadcastCore:
         """Each swarm's ``metrics.json`` content once its episode is over."""
         return self.episodes.metrics()
 
+    def close(self) -> None:
+        self.episodes.close()
+
 
 class Algorithm2Rule:
     """Algorithm 2's status decision (T21/T22 timers, state-change test) as an action for a
@@ -276,7 +281,9 @@ class BroadcastVectorEnv(VectorEnv):
 
     All swarms end together; autoreset is same-step: the final observation is in
     ``info["final_obs"]`` and each run's metrics in ``info["final_info"]["metrics"]``.
-    ``reset(seed=s)`` flies sub-env ``r`` with scenario seed ``s + r``.
+    ``reset(seed=s)`` flies sub-env ``r`` with scenario seed ``s + r``. ``workers`` above 1
+    steps the swarms in that many processes, one batch each
+    (:class:`simfc.envs.shards.ShardedCore`): the same numbers, on as many cores.
     """
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP}  # noqa: RUF012
@@ -287,12 +294,23 @@ class BroadcastVectorEnv(VectorEnv):
         scenario: ScenarioLike = "line",
         overrides: Sequence[str] = (),
         message_cost: float = 0.1,
+        workers: int = 1,
     ) -> None:
-        self.core = BroadcastCore(scenario, overrides, num_envs, message_cost)
+        if workers < 1:
+            raise InputError("workers", f"must be at least 1, got {workers}")
+        sharded = workers > 1 and num_envs > 1
+        c = BroadcastCore(scenario, overrides, 1 if sharded else num_envs, message_cost)
+        self.core: BroadcastCore | ShardedCore = c
+        if sharded:
+            make = partial(BroadcastCore, scenario, tuple(overrides), message_cost=message_cost)
+            specs = {"obs": ((c.L, F), "float64"), "rew": ((), "float64"), "act": ((c.L,), "int8")}
+            self.core = ShardedCore(make, num_envs, workers, specs)
+            c.close()
         self.num_envs = num_envs
-        self.leader_ids = list(self.core.leader_ids)
-        self.single_observation_space = _box(self.core)
-        self.single_action_space = gymnasium.spaces.MultiBinary(self.core.L)
+        self.episode_steps = c.episodes.steps  # control periods per episode
+        self.leader_ids = list(c.leader_ids)
+        self.single_observation_space = _box(c)
+        self.single_action_space = gymnasium.spaces.MultiBinary(c.L)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._rng: np.random.Generator | None = None
@@ -339,4 +357,4 @@ class BroadcastVectorEnv(VectorEnv):
         return obs, rew, np.zeros(R, dtype=bool), np.full(R, done), infos
 
     def close_extras(self, **kwargs: Any) -> None:
-        self.core.episodes.close()
+        self.core.close()

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, ClassVar
 
 import gymnasium
@@ -31,6 +32,7 @@ from pettingzoo import ParallelEnv
 from simfc.controllers.base import Observation
 from simfc.controllers.simfc import predict_leader
 from simfc.envs.core import Episodes, ScenarioLike, draw_seeds, load_scenario, peek
+from simfc.envs.shards import ShardedCore
 from simfc.errors import InputError
 from simfc.vec import dot_rows, norm_rows
 
@@ -245,6 +247,9 @@ class FlockCore:
         """Each swarm's ``metrics.json`` content once its episode is over."""
         return self.episodes.metrics()
 
+    def close(self) -> None:
+        self.episodes.close()
+
 
 class FlockEnv(ParallelEnv):  # type: ignore[misc]
     """One swarm, PettingZoo Parallel API: agents are the follower UAVs (by id, ``"F21"``...).
@@ -347,7 +352,9 @@ class FlockVectorEnv(VectorEnv):
     :class:`FlockEnv`'s agents, in ``agent_ids`` order); the reward of a sub-env is the sum of
     its agents' rewards, each agent's in ``info["agent_rewards"]`` ``(num_envs, A)``. All
     swarms end together; autoreset is same-step (``info["final_obs"]``, and the final
-    ``metrics`` in ``info["final_info"]``).
+    ``metrics`` in ``info["final_info"]``). ``workers`` above 1 steps the swarms in that many
+    processes, one batch each (:class:`simfc.envs.shards.ShardedCore`): the same numbers, on
+    as many cores.
     """
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP}  # noqa: RUF012
@@ -360,11 +367,33 @@ class FlockVectorEnv(VectorEnv):
         neighbors: int = 4,
         residual: bool = False,
         reward: FlockReward | None = None,
+        workers: int = 1,
     ) -> None:
-        self.core = FlockCore(scenario, overrides, num_envs, neighbors, residual, reward)
+        if workers < 1:
+            raise InputError("workers", f"must be at least 1, got {workers}")
+        sharded = workers > 1 and num_envs > 1
+        c = FlockCore(scenario, overrides, 1 if sharded else num_envs, neighbors, residual, reward)
+        self.core: FlockCore | ShardedCore = c
+        if sharded:
+            make = partial(
+                FlockCore,
+                scenario,
+                tuple(overrides),
+                neighbors=neighbors,
+                residual=residual,
+                reward=reward,
+            )
+            specs = {
+                "obs": ((c.A, c.dim), "float64"),
+                "rew": ((c.A,), "float64"),
+                "act": ((c.A, 2), "float64"),
+            }
+            self.core = ShardedCore(make, num_envs, workers, specs)
+            c.close()
+        self._sharded = sharded
         self.num_envs = num_envs
-        self.agent_ids = list(self.core.agent_ids)
-        c = self.core
+        self.episode_steps = c.episodes.steps  # control periods per episode
+        self.agent_ids = list(c.agent_ids)
         lo, hi = c.obs_bounds()
         self.single_observation_space = gymnasium.spaces.Box(
             np.tile(lo, (c.A, 1)), np.tile(hi, (c.A, 1)), dtype=np.float64
@@ -401,6 +430,8 @@ class FlockVectorEnv(VectorEnv):
     ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         if not self._started:
             raise InputError("step", "call reset() first")
+        if self._sharded and not np.all(np.isfinite(np.asarray(actions, dtype=np.float64))):
+            raise InputError("actions", "must be finite")  # before any shard steps
         obs, rew, done = self.core.step(actions)
         R = self.num_envs
         trunc = np.full(R, done)
@@ -425,4 +456,4 @@ class FlockVectorEnv(VectorEnv):
         return self._rng
 
     def close_extras(self, **kwargs: Any) -> None:
-        self.core.episodes.close()
+        self.core.close()

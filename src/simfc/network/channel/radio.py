@@ -9,9 +9,9 @@ contender is lost (*collision*); a loss is also a collision when the draw would 
 without the interference, else a *per_error*. A unicast hop is retried up to ``retry_limit``
 times with a doubled contention window.
 
-Draw order, per run (as alone): the frames' backoffs, then per attempt the same-slot draws, the
-shadowing, the overlap draws, the error draws; then per retry the retried frames' backoffs and
-their attempt's draws.
+Draws, per run (as alone), each kind from its own stream (:class:`Streams`): the frames'
+backoffs and same-slot draws, the shadowing, the overlap draws, the error draws of each attempt;
+then per retry those of the retried frames.
 """
 
 from __future__ import annotations

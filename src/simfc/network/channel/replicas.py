@@ -5,9 +5,9 @@ Run ``r`` owns the UAVs ``off[r] .. off[r + 1]`` of the global arrays. A transmi
 channel, then UAV, so for one run the key is the ``chan * n + node`` of a run alone, and every
 sort by key keeps each run's rows in the order they have alone.
 
-Every random draw comes from the run's own generator, with the same calls (method, count) in the
-same order as the run alone would make: :meth:`Streams.draw` takes per-run counts of rows sorted
-by run and makes each run's calls in turn (:meth:`Streams.attempt`: the draws of one attempt).
+Every random draw comes from the run's own streams, consumed in the same order as the run alone
+would: :meth:`Streams.attempt` takes per-run counts of rows sorted by run and gives each run
+the next values of each kind's stream (the draws of one attempt).
 Sums and running maxima whose rounding depends on the
 rows before (``cumsum``, the offset trick of a segmented maximum) are done per run
 (:func:`per_run_cumsum`, :func:`per_run_max_accumulate`).
@@ -24,14 +24,7 @@ from numpy.typing import NDArray
 
 from simfc.batch import BatchLayout
 from simfc.network.base import FloatArray, IntArray
-from simfc.network.routing import expand
-
-Draw = tuple[str, list[int], int]  # ("integers" | "random" | "normal", count per run, high)
-_EMPTY: dict[str, NDArray[np.generic]] = {
-    "integers": np.zeros(0, dtype=np.int64),
-    "random": np.zeros(0),
-    "normal": np.zeros(0),
-}
+from simfc.rng import DrawAhead
 
 
 @dataclass(frozen=True)
@@ -100,105 +93,44 @@ class Layout:
         return np.bincount(rep, minlength=self.R).tolist()
 
 
+# the channel's draws, one stream of each kind per run (children of the run's channel generator)
+KINDS = ("backoff", "slot", "shadow", "overlap", "error")
+
+
 class Streams:
-    """The runs' random generators, drawn from per run in the order of a run alone."""
+    """The runs' random draws, each kind from its own stream per run, drawn ahead.
+
+    Each run's channel generator spawns one child per kind of :data:`KINDS` (numpy's
+    ``Generator.spawn``, which does not draw from the parent), and each kind is drawn ahead
+    (:class:`simfc.rng.DrawAhead`): a run consumes every stream in the same order alone or in a
+    batch, so it draws the same numbers either way, and an attempt costs a gather per kind,
+    not a generator call per run and kind. Backoffs are ``floor(u * high)`` of uniform draws.
+    """
 
     def __init__(self, rngs: Sequence[np.random.Generator]):
-        self.rngs = list(rngs)
-        self._calls = [(g.integers, g.random, g.standard_normal) for g in self.rngs]
+        kids = [g.spawn(len(KINDS)) for g in rngs]
+        self._ahead = {
+            kind: DrawAhead([k[i] for k in kids], "normal" if kind == "shadow" else "random")
+            for i, kind in enumerate(KINDS)
+        }
 
     def attempt(
         self, frames: list[int], receptions: list[int], hidden: list[int], high: int
     ) -> list[NDArray[Any]]:
-        """The draws of one attempt of frames, per run: backoffs (``U{0..high-1}``) and
-        same-slot draws per frame, shadowing per reception, overlap draws per hidden
+        """The draws of one attempt of frames, rows sorted by run: backoffs (``U{0..high-1}``)
+        and same-slot draws per frame, shadowing per reception, overlap draws per hidden
         candidate, error draws per reception."""
-        if len(self.rngs) > 1:
-            return self.draw(
-                ("integers", frames, high),
-                ("random", frames, 0),
-                ("normal", receptions, 0),
-                ("random", hidden, 0),
-                ("random", receptions, 0),
-            )
-        integers, random, normal = self._calls[0]
-        nf, m, nh = frames[0], receptions[0], hidden[0]
-        backoff = integers(0, high, nf) if nf else _EMPTY["integers"]
-        slot = random(nf) if nf else _EMPTY["random"]
-        shadow = normal(m) if m else _EMPTY["normal"]
-        u = random(nh + m) if nh + m else _EMPTY["random"]  # overlap then error draws
-        return [backoff, slot, shadow, u[:nh], u[nh:]]
-
-    def draw(self, *plan: Draw) -> list[NDArray[Any]]:
-        """Draws for rows sorted by run: for each ``(what, counts, high)`` of ``plan``, the
-        values of every run in turn. Each run draws, in ``plan`` order, the values it draws
-        alone (nothing for a count of 0, which draws nothing alone either).
-
-        Consecutive entries of one kind are one call per run: numpy's draws split (``n + m``
-        values at once are those of ``n`` then ``m``; integers keep their unused half-word in
-        the generator), so the values are those of the separate calls.
-        """
-        groups: list[tuple[str, int, list[int]]] = []
-        for k, (what, _, high) in enumerate(plan):
-            if groups and groups[-1][0] == what and groups[-1][1] == high:
-                groups[-1][2].append(k)
-            else:
-                groups.append((what, high, [k]))
-        out: list[NDArray[Any]] = [_EMPTY[what] for what, _, _ in plan]
-        R = len(self.rngs)
-        if R == 1:
-            totals = [[sum(plan[k][1][0] for k in ks)] for _, _, ks in groups]
-        else:
-            totals = [
-                (np.sum([plan[k][1] for k in ks], axis=0) if len(ks) > 1 else plan[ks[0]][1])
-                for _, _, ks in groups
-            ]
-            totals = [t.tolist() if isinstance(t, np.ndarray) else t for t in totals]
-        # runs are independent: group after group, each run with values in turn (a run's own
-        # calls stay in plan order); only the runs with values are visited
-        got: list[list[NDArray[Any]]] = []
-        calls = self._calls
-        for gi, (what, high, _) in enumerate(groups):
-            tot_g = totals[gi]
-            if R > 1:
-                arr = np.asarray(tot_g)
-                nz = np.flatnonzero(arr)
-                todo = list(zip(nz.tolist(), arr[nz].tolist(), strict=True))
-            else:
-                todo = [(0, tot_g[0])]
-            if what == "random":
-                got.append([calls[r][1](n) for r, n in todo if n])
-            elif what == "normal":
-                got.append([calls[r][2](n) for r, n in todo if n])
-            else:  # a scalar draw costs a third of a vector one; n of them are its n values
-                flat: list[Any] = []
-                for r, n in todo:
-                    integers = calls[r][0]
-                    if n == 1:
-                        flat.append(integers(0, high))
-                    elif n <= 3:
-                        flat.extend([integers(0, high) for _ in range(n)])
-                    elif n:
-                        flat.extend(integers(0, high, n).tolist())
-                got.append([np.array(flat, dtype=np.int64)] if flat else [])
-        for gi, (_, _, ks) in enumerate(groups):
-            if not got[gi]:
-                continue
-            vals = got[gi][0] if len(got[gi]) == 1 else np.concatenate(got[gi])
-            if len(ks) == 1:
-                out[ks[0]] = vals
-                continue
-            # each run's block holds its values of ks[0], then ks[1], ...
-            tot = np.asarray(totals[gi], dtype=np.int64)
-            start = tot.cumsum() - tot
-            for k in ks:
-                c = np.asarray(plan[k][1], dtype=np.int64)
-                if np.count_nonzero(c):
-                    out[k] = (
-                        vals[expand(start, c)[1]] if R > 1 else vals[start[0] : start[0] + c[0]]
-                    )
-                start = start + c
-        return out
+        a = self._ahead
+        f = np.asarray(frames, dtype=np.int64)
+        rx = np.asarray(receptions, dtype=np.int64)
+        backoff = (a["backoff"].take(f) * high).astype(np.int64)
+        return [
+            backoff,
+            a["slot"].take(f),
+            a["shadow"].take(rx),
+            a["overlap"].take(np.asarray(hidden, dtype=np.int64)),
+            a["error"].take(rx),
+        ]
 
 
 @dataclass(frozen=True)
