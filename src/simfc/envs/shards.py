@@ -131,7 +131,8 @@ class ShardedCore:
         self._arr = _views(self._shms, specs, R)
         # fork where the platform has it (no ``__main__`` guard needed in the user's script;
         # the workers use no thread of the parent's); spawn elsewhere
-        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+        ctx: Any = mp.get_context(method)
         self._conns: list[Connection] = []
         self._procs: list[Any] = []
         names = {k: v.name for k, v in self._shms.items()}
