@@ -72,7 +72,7 @@ def test_carrier_sense_range_follows_the_path_loss_model() -> None:
 
 
 def test_delivery_falls_with_distance_as_the_path_loss_and_per_models_say() -> None:
-    distances = [100.0, 1100.0, 1350.0, 1500.0, 1650.0, 1900.0, 3000.0]
+    distances = [100.0, 1100.0, 1350.0, 1500.0, 1650.0, 1900.0, 4000.0]  # ~100 % to ~0.1 %
     measured = []
     for d in distances:
         r, pos = pair(d)
@@ -176,7 +176,8 @@ def two_clusters(channels: list[int]) -> tuple[Runner, np.ndarray, list[int], li
     uav = [{"id": "L1", "layer": 1}, {"id": "L2", "layer": 1, "follows": "L1"}]
     uav += [{"id": f"F{i}", "layer": 2, "follows": "L1"} for i in range(k)]
     uav += [{"id": f"G{i}", "layer": 2, "follows": "L2"} for i in range(k)]
-    s, h = scenario({"uav": uav}, {"cluster_channels": channels})
+    # one channel per cluster AP (the per-layer plan would put both on the layer's channel)
+    s, h = scenario({"uav": uav}, {"cluster_channels": channels, "channel_plan": "per-cluster"})
     ang = 2 * np.pi * np.arange(k) / k
     ring = np.column_stack([10 * np.cos(ang), 10 * np.sin(ang), np.full(k, -10.0)])
     centre = np.array([[0.0, 0, 100], [60.0, 0, 100]])

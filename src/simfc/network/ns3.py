@@ -104,7 +104,14 @@ def _import_bindings() -> tuple[Any, Any]:
     if problem is not None:
         raise InputError("network.backend", problem)
     spec = importlib.util.find_spec("ns3")
-    where = os.path.dirname(spec.origin) if spec and spec.origin else os.getcwd()
+    # the package's own folder (``ns3`` is a namespace package: no ``__init__``, no origin);
+    # never the user's working directory, where other environments' ns-3 builds may lie
+    places = list(spec.submodule_search_locations or []) if spec else []
+    if spec and spec.origin:
+        places.insert(0, os.path.dirname(spec.origin))
+    if not places:
+        raise InputError("network.backend", "cannot locate the ns3 package's folder")
+    where = places[0]
     cwd = os.getcwd()
     sys.stderr.flush()
     saved = os.dup(2)
@@ -114,6 +121,13 @@ def _import_bindings() -> tuple[Any, Any]:
             os.chdir(where)
             ns_mod = importlib.import_module("ns")
             cppyy = importlib.import_module("cppyy")
+        except ImportError:
+            raise
+        except Exception as exc:  # the bindings' own loader refuses (e.g. two ns-3 builds)
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise InputError(
+                "network.backend", f"ns-3's Python bindings do not load: {first}"
+            ) from None
         finally:
             os.chdir(cwd)
             os.dup2(saved, 2)
