@@ -120,6 +120,10 @@ class DrawAhead:
             row[: e - p] = row[p:e]  # the values not taken yet, then new ones
             self._fill[r](out=row[e - p :])
             self._ptr[r], self._end[r] = 0, width
+        if len(counts) == 1:  # one run: a slice
+            p = int(self._ptr[0])
+            self._ptr[0] = p + total
+            return self._buf[0, p : p + total].copy()
         run = np.repeat(np.arange(len(counts)), counts)
         within = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
         out = self._buf[run, self._ptr[run] + within]
