@@ -13,6 +13,7 @@ The state is a struct of arrays (:class:`SwarmState`); tree queries are function
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -225,34 +226,28 @@ def auto_shape(
             shapes.append(best[2])
     trees = []
     for shape in shapes:
-        ids, parent, layer = _cut(*_from_shape(shape), size)
-        par, lay = np.asarray(parent, dtype=np.int64), np.asarray(layer, dtype=np.int64)
-        z = (-layer_step_m * (lay - 1.0)).astype(np.float64)
-        trees.append((shape, par, lay, z, tuple(ids)))
+        tree = _tree(shape, size, layer_step_m)
+        trees.append(tree)
+        _, par, _, z, _ = tree
         try:
             tree_offsets(par, z, 0, np.zeros(len(par)), env)
         except DoesNotFitError:
             continue
         return shape
     if interleave:
-        for shape, par, lay, z, ids_ in trees:
+        # where no even shape keeps every layer's channel within its bound, the tapered ones
+        tapered = (
+            (_tree(s, size, layer_step_m) for s in _tapered_shapes(size, max_layer_uavs))
+            if max_layer_uavs
+            else ()
+        )
+        for shape, par, lay, z, ids_ in itertools.chain(trees, tapered):
             # interleaved clusters must hear each other: one channel per layer, so no layer
             # below the backbone may hold more UAVs than one channel carries (0: no limit)
             if max_layer_uavs and np.bincount(lay)[2:].max(initial=0) > max_layer_uavs:
                 continue
             try:
                 interleaved_positions(par, lay, z, 0, env, ids_)
-            except InputError:
-                continue
-            return shape
-    if interleave and max_layer_uavs:
-        # no even shape keeps every layer's channel within its bound: taper the deep layers
-        for shape in _tapered_shapes(size, max_layer_uavs):
-            ids, parent, layer = _cut(*_from_shape(shape), size)
-            par, lay = np.asarray(parent, dtype=np.int64), np.asarray(layer, dtype=np.int64)
-            z = (-layer_step_m * (lay - 1.0)).astype(np.float64)
-            try:
-                interleaved_positions(par, lay, z, 0, env, tuple(ids))
             except InputError:
                 continue
             return shape
@@ -268,6 +263,17 @@ def auto_shape(
         f"leader fits {size} UAVs inside [r1, r2]{shared} (raise flocking.r2_m or lower "
         "flocking.r1_m, or give swarm.shape)",
     )
+
+
+def _tree(
+    shape: list[int], size: int, layer_step_m: float
+) -> tuple[list[int], IntArray, IntArray, FloatArray, tuple[str, ...]]:
+    """A shape's tree cut to ``size``: ``(shape, parent, layer, z, ids)``, each layer
+    ``layer_step_m`` below the one above."""
+    ids, parent, layer = _cut(*_from_shape(shape), size)
+    par, lay = np.asarray(parent, dtype=np.int64), np.asarray(layer, dtype=np.int64)
+    z = (-layer_step_m * (lay - 1.0)).astype(np.float64)
+    return shape, par, lay, z, tuple(ids)
 
 
 def _tapered_shapes(size: int, max_layer_uavs: int) -> list[list[int]]:

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from simfc import protocol
 from simfc.envs.core import Episodes, ScenarioLike, draw_seeds, load_scenario
-from simfc.envs.shards import ShardedCore
+from simfc.envs.shards import ShardedCore, Specs, cores
 from simfc.errors import InputError
 from simfc.messaging import Algorithm2, Due
 from simfc.network.base import MsgKind
@@ -296,16 +296,13 @@ class BroadcastVectorEnv(VectorEnv):
         message_cost: float = 0.1,
         workers: int = 1,
     ) -> None:
-        if workers < 1:
-            raise InputError("workers", f"must be at least 1, got {workers}")
-        sharded = workers > 1 and num_envs > 1
-        c = BroadcastCore(scenario, overrides, 1 if sharded else num_envs, message_cost)
-        self.core: BroadcastCore | ShardedCore = c
-        if sharded:
-            make = partial(BroadcastCore, scenario, tuple(overrides), message_cost=message_cost)
-            specs = {"obs": ((c.L, F), "float64"), "rew": ((), "float64"), "act": ((c.L,), "int8")}
-            self.core = ShardedCore(make, num_envs, workers, specs)
-            c.close()
+        make = partial(BroadcastCore, scenario, tuple(overrides), message_cost=message_cost)
+
+        def specs(c: BroadcastCore) -> Specs:
+            return {"obs": ((c.L, F), "float64"), "rew": ((), "float64"), "act": ((c.L,), "int8")}
+
+        c, core = cores(make, num_envs, workers, specs)
+        self.core: BroadcastCore | ShardedCore = core
         self.num_envs = num_envs
         self.episode_steps = c.episodes.steps  # control periods per episode
         self.leader_ids = list(c.leader_ids)

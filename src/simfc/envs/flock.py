@@ -32,7 +32,7 @@ from pettingzoo import ParallelEnv
 from simfc.controllers.base import Observation
 from simfc.controllers.simfc import predict_leader
 from simfc.envs.core import Episodes, ScenarioLike, draw_seeds, load_scenario, peek
-from simfc.envs.shards import ShardedCore
+from simfc.envs.shards import ShardedCore, Specs, cores
 from simfc.errors import InputError
 from simfc.vec import dot_rows, norm_rows
 
@@ -369,28 +369,25 @@ class FlockVectorEnv(VectorEnv):
         reward: FlockReward | None = None,
         workers: int = 1,
     ) -> None:
-        if workers < 1:
-            raise InputError("workers", f"must be at least 1, got {workers}")
-        sharded = workers > 1 and num_envs > 1
-        c = FlockCore(scenario, overrides, 1 if sharded else num_envs, neighbors, residual, reward)
-        self.core: FlockCore | ShardedCore = c
-        if sharded:
-            make = partial(
-                FlockCore,
-                scenario,
-                tuple(overrides),
-                neighbors=neighbors,
-                residual=residual,
-                reward=reward,
-            )
-            specs = {
+        make = partial(
+            FlockCore,
+            scenario,
+            tuple(overrides),
+            neighbors=neighbors,
+            residual=residual,
+            reward=reward,
+        )
+
+        def specs(c: FlockCore) -> Specs:
+            return {
                 "obs": ((c.A, c.dim), "float64"),
                 "rew": ((c.A,), "float64"),
                 "act": ((c.A, 2), "float64"),
             }
-            self.core = ShardedCore(make, num_envs, workers, specs)
-            c.close()
-        self._sharded = sharded
+
+        c, core = cores(make, num_envs, workers, specs)
+        self.core: FlockCore | ShardedCore = core
+        self._sharded = core is not c
         self.num_envs = num_envs
         self.episode_steps = c.episodes.steps  # control periods per episode
         self.agent_ids = list(c.agent_ids)

@@ -106,6 +106,34 @@ def _describe(exc: Exception) -> Exception:
     return RuntimeError(f"a shard's worker failed: {type(exc).__name__}: {exc}")
 
 
+Specs = dict[str, tuple[tuple[int, ...], str]]
+
+
+def cores(
+    make: Callable[[int], Any], R: int, workers: int, specs: Callable[[Any], Specs]
+) -> tuple[Any, Any]:
+    """A vector env's cores: the one it steps, and one it reads its spaces and ids from.
+
+    ``make(R)`` builds a core of ``R`` swarms (a ``functools.partial`` of the core's class, so
+    that a worker can build its shard's); with ``workers`` above 1 (and more than one swarm)
+    the stepped core is a :class:`ShardedCore` of ``specs(core)`` arrays, and the other a
+    one-swarm core, closed once read. Else both are ``make(R)``.
+
+    Raises:
+        InputError: ``workers`` below 1.
+    """
+    if workers < 1:
+        raise InputError("workers", f"must be at least 1, got {workers}")
+    if workers == 1 or R == 1:
+        core = make(R)
+        return core, core
+    one = make(1)
+    try:
+        return one, ShardedCore(make, R, workers, specs(one))
+    finally:
+        one.close()
+
+
 class ShardedCore:
     """``R`` swarms of a core split over ``workers`` processes (:func:`split`).
 
@@ -120,7 +148,7 @@ class ShardedCore:
         factory: Callable[[int], Core],
         R: int,
         workers: int,
-        specs: dict[str, tuple[tuple[int, ...], str]],
+        specs: Specs,
     ) -> None:
         self.R = R
         self.shards = split(R, workers)
