@@ -77,7 +77,7 @@ class Rules:
         spec: ControllerSpec,
         neighbor_timeout_s: FloatArray,
     ) -> Rules:
-        params = FlockingParams.from_section(scenario.flocking)
+        params = FlockingParams.from_section(scenario.flocking, scenario.sensing)
         if spec.ranging == "gnss":
             # no RSS range replaces the GNSS one (a fusion distance of 0 m: never)
             sensing = scenario.sensing.model_copy(update={"rss_fusion_m": 0.0})

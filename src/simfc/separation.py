@@ -37,14 +37,27 @@ IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
 
-def threat_radius(section: FlockingSection) -> float:
+GNSS_MARGIN_SIGMAS = 2.5  # the layer scheme's threat radius covers this many pair-offset sigmas
+
+
+def threat_radius(section: FlockingSection, sensing: SensingSection | None = None) -> float:
     """The radius of the threat set (m): as given, else r1 for the paper's scheme and
-    ``r1 + max(r1, 4 m)`` for the layer scheme."""
+    ``r1 + max(r1, 4 m)`` for the layer scheme, widened to ``r1 + 2.5 sigma`` where a pair's
+    offset comes from GNSS fixes good enough to tell bearings (``sensing`` realistic,
+    :func:`bearings_trusted`), sigma being one axis of the offset's error
+    (:func:`simfc.sensing.bearing_sigma_m`; the default receivers': 2.24 m, so 7.6 m at
+    r1 = 2 m). A pair is then pushed apart from a distance its fixes' errors rarely reverse
+    (``docs/model.md``, "the threat radius and the receivers")."""
     if section.threat_radius_m is not None:
         return section.threat_radius_m
     if section.threat_scope == "siblings":
         return section.r1_m
-    return section.r1_m + max(section.r1_m, 4.0)
+    margin = max(section.r1_m, 4.0)
+    if sensing is not None and sensing.mode != "ideal" and bearings_trusted(sensing, section):
+        from simfc.sensing import bearing_sigma_m
+
+        margin = max(margin, GNSS_MARGIN_SIGMAS * bearing_sigma_m(sensing.gnss))
+    return section.r1_m + margin
 
 
 def neighbor_ok(h: Hierarchy, neighbors: str, scope: str, i: IntArray, j: IntArray) -> BoolArray:
@@ -178,8 +191,13 @@ def hold_when_hemmed(sensing: SensingSection, flocking: FlockingSection) -> bool
     below ``r_t``): the horizontal separation then sorts out what holding leaves. With fixes
     20 m off it cannot, and a hold keeps the +-dz levels crowded (``docs/safety.md``: the
     poor-GNSS circle's collisions tripled with the hold, the 200-UAV circle's went to 0)."""
+    return sensing.mode == "ideal" or bearings_trusted(sensing, flocking)
+
+
+def bearings_trusted(sensing: SensingSection, flocking: FlockingSection) -> bool:
+    """Do the GNSS fixes tell a neighbour's bearing at the threat radius? Where
+    ``BEARING_BLIND`` sigmas of a pair's offset are below the radius the scheme would use
+    without widening it (``r1 + max(r1, 4 m)``, or as given)."""
     from simfc.sensing import BEARING_BLIND, bearing_sigma_m
 
-    if sensing.mode == "ideal":
-        return True
     return BEARING_BLIND * bearing_sigma_m(sensing.gnss) < threat_radius(flocking)

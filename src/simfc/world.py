@@ -23,7 +23,7 @@ from simfc.errors import InputError
 from simfc.limits import check_memory
 from simfc.rng import stream
 from simfc.scenario import Scenario
-from simfc.separation import vertical_room
+from simfc.separation import threat_radius, vertical_room
 from simfc.swarm import Hierarchy, SwarmState, build_hierarchy, initial_positions, layer_altitudes
 
 FloatArray = NDArray[np.float64]
@@ -83,7 +83,7 @@ def build_world(scenario: Scenario) -> World:
         hierarchy=h,
         trajectory=tr,
         params=replace(
-            FlockingParams.from_section(scenario.flocking),
+            FlockingParams.from_section(scenario.flocking, scenario.sensing),
             dz_max=vertical_room(scenario.flocking, alt),
             alt_gain=scenario.vehicle.altitude_gain_per_s,
         ),
@@ -122,7 +122,9 @@ def initial_state(world: World) -> SwarmState:
         world.params.r1,
         stream(world.scenario.scenario.seed, "init"),
         world.params.r2,
-        world.params.threat,
+        # the start spacing is the scheme's, not widened for the receivers' errors: the
+        # shape chosen from swarm.size is laid out on the same radius (build_hierarchy)
+        threat_radius(world.scenario.flocking),
         world.scenario.flocking.threat_scope,
     )
     n = world.hierarchy.n

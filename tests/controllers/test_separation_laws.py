@@ -5,6 +5,8 @@ of eq. (4) and one's leader as a neighbour."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -12,8 +14,14 @@ from hypothesis import strategies as st
 
 from simfc import scenario as sc
 from simfc import sensing
-from simfc.controllers.base import FlockingParams
-from simfc.controllers.simfc import closing_cancel, follow_gradient, vertical_resolution
+from simfc.controllers.base import FlockingParams, Observation
+from simfc.controllers.simfc import (
+    clear_of_threats,
+    closing_cancel,
+    control,
+    follow_gradient,
+    vertical_resolution,
+)
 from simfc.formation import Envelope
 from simfc.network.propagation import BAND_5G, rss_dbm
 from simfc.scenario import GnssSection, RssSection, SensingSection
@@ -116,6 +124,117 @@ def test_the_hemmed_hold_is_on_where_the_fixes_tell_a_threats_bearing() -> None:
 def test_the_nearest_threat_outweighs_farther_ones() -> None:
     # two far level threats say down, one near level threat says up: up
     assert _vr([0.0, 0.0, 0.0], [1, -1, -1], [2.0, 9.0, 9.0])[0] == 3.0
+
+
+# ----------------------------------------------------------------- the threat radius
+
+
+def test_the_threat_radius_covers_two_and_a_half_sigmas_of_a_pairs_fixes() -> None:
+    from simfc.separation import threat_radius
+
+    fl = sc.FlockingSection()  # r1 = 2 m
+    gnss = GnssSection()
+    sigma = np.sqrt(2.0 * (gnss.bias_sigma_m**2 + gnss.noise_sigma_m**2))  # one axis, two fixes
+    assert threat_radius(fl, SensingSection()) == pytest.approx(2.0 + 2.5 * sigma)
+    assert threat_radius(fl, SensingSection()) == pytest.approx(7.590, abs=1e-3)
+    # exact fixes, or none (no sensing given): the scheme's own r1 + max(r1, 4 m)
+    assert threat_radius(fl, SensingSection(mode="ideal")) == 6.0
+    assert threat_radius(fl) == 6.0
+    # fixes too poor to tell a bearing: RSS ranges and the worst direction instead, not a
+    # radius of tens of metres
+    poor = SensingSection(gnss=GnssSection(bias_sigma_m=20.0, noise_sigma_m=10.0))
+    assert threat_radius(fl, poor) == 6.0
+    # a wide r1 already covers the fixes; a given radius and the paper's scheme are kept
+    assert threat_radius(sc.FlockingSection(r1_m=10.0, r2_m=100.0), SensingSection()) == 20.0
+    assert threat_radius(sc.FlockingSection(threat_radius_m=3.0), SensingSection()) == 3.0
+    assert threat_radius(sc.FlockingSection(threat_scope="siblings"), SensingSection()) == 2.0
+    # the controller and the simulator use it
+    assert FlockingParams.from_section(fl, SensingSection()).threat == pytest.approx(7.590, 1e-3)
+    from simfc.world import build_world
+
+    assert build_world(sc.load("line", [])).params.threat == pytest.approx(2.0 + 2.5 * sigma)
+    assert build_world(sc.load("line", ["sensing.mode=ideal"])).params.threat == 6.0
+
+
+# ----------------------------------------------------------------- chasing clear of threats
+
+
+@settings(max_examples=300)
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 2), st.floats(-20, 20), st.floats(-20, 20), st.booleans()),
+        max_size=8,
+    ),
+    st.lists(st.floats(-10, 10), min_size=6, max_size=6),
+)
+def test_clear_of_threats_never_closes_on_a_threat(pairs, v) -> None:  # type: ignore[no-untyped-def]
+    vel = np.array(v).reshape(3, 2)
+    vel = np.column_stack([vel, np.zeros(3)])
+    pi = np.array([p[0] for p in pairs], dtype=INT)
+    off = np.array([[p[1], p[2], 0.5] for p in pairs]).reshape(-1, 3)
+    th = np.array([p[3] for p in pairs], dtype=bool)
+    out = clear_of_threats(vel, pi, off, th)
+    for k in range(len(pairs)):
+        toward = -off[k, :2]
+        if th[k] and np.hypot(*toward) > 1e-6:
+            # never toward a threat (the offset is q_i - q_j)
+            assert out[pi[k], :2] @ toward <= 1e-6 * np.hypot(*toward)
+    for r in range(3):
+        assert np.linalg.norm(out[r]) <= np.linalg.norm(vel[r]) + 1e-9  # it only takes away
+        mine = th & (pi == r)
+        if not np.any(mine) or all(vel[r, :2] @ -off[k, :2] <= 0 for k in np.flatnonzero(mine)):
+            np.testing.assert_array_equal(out[r], vel[r])  # nothing to take out
+
+
+def _far_follower(threat_offset: list[list[float]]) -> Observation:
+    """A follower 90 m from its leader (beyond the band), threats at ``q_i - q_j``."""
+    k = len(threat_offset)
+    return Observation(
+        pos=np.array([[0.0, 0.0, 90.0]]),
+        vel=np.zeros((1, 3)),
+        has_leader=np.array([True]),
+        leader_pos=np.array([[90.0, 0.0, 90.0]]),
+        leader_vel=np.zeros((1, 3)),
+        leader_omega=np.zeros(1),
+        leader_age=np.zeros(1),
+        pair_i=np.zeros(k, dtype=INT),
+        pair_offset=np.array(threat_offset, dtype=float).reshape(k, 3),
+        pair_vel=np.zeros((k, 3)),
+        pair_threat=np.ones(k, dtype=bool),
+    )
+
+
+def test_a_threatened_follower_beyond_its_band_chases_only_clear_of_its_threats() -> None:
+    params = FlockingParams.from_section(sc.FlockingSection(), SensingSection())
+    assert params.chase_clear and params.priority
+    # a threat 7 m away, off to the leader's side at 45 degrees: the follow term toward +x
+    # keeps its part along the threat's normal; eq. (5) pushes away from the threat
+    obs = _far_follower([[-5.0, -5.0, 0.0]])
+    out = control(obs, params)
+    u = np.array([1.0, 1.0]) / np.sqrt(2.0)  # toward the threat
+    rep = -params.k2 * 2.0 * (params.threat - np.sqrt(50.0))  # eq. (5)'s share along u
+    assert out[0, :2] @ u == pytest.approx(rep)  # the repulsion alone along the threat's axis
+    assert out[0, :2] @ np.array([1.0, -1.0]) > 0.0  # and it moves on toward its leader
+    # the same follower without the rule (the paper's order of priorities): no follow term
+    old = control(obs, replace(params, chase_clear=False))
+    assert old[0, :2] @ np.array([1.0, -1.0]) == pytest.approx(0.0, abs=1e-12)
+    # a threat straight ahead between it and its leader: nothing of the chase is left
+    ahead = control(_far_follower([[-5.0, 0.0, 0.0]]), params)
+    assert ahead[0, 0] < 0.0 and ahead[0, 1] == pytest.approx(0.0, abs=1e-12)
+
+
+def _poor() -> SensingSection:
+    return SensingSection(gnss=GnssSection(bias_sigma_m=20.0, noise_sigma_m=10.0))
+
+
+def test_the_chase_is_on_where_the_fixes_tell_bearings() -> None:
+    fl = sc.FlockingSection()
+    assert FlockingParams.from_section(fl, SensingSection()).chase_clear
+    assert FlockingParams.from_section(fl, SensingSection(mode="ideal")).chase_clear
+    assert not FlockingParams.from_section(fl, _poor()).chase_clear
+    assert not FlockingParams.from_section(
+        sc.FlockingSection(threat_scope="siblings"), SensingSection()
+    ).chase_clear
 
 
 # ----------------------------------------------------------------- range fusion

@@ -178,6 +178,10 @@ def test_the_report_names_the_separation_scheme(rep) -> None:  # type: ignore[no
 
     _, out = rep
     text = (out / "REPORT.md").read_text()
-    assert "Separation: the layer scheme" in text and "threat radius 6 m" in text
+    assert "Separation: the layer scheme" in text and "threat radius 7.59 m" in text
+    assert "chasing clear of threats" in text
+    # exact fixes: no widening for the receivers' errors, same chase
+    ideal = separation_line(["sensing.mode=ideal"])
+    assert "threat radius 6 m" in ideal and "chasing clear" in ideal
     paper_line = separation_line(["flocking.threat_scope=siblings"])
     assert paper_line.startswith("Separation: the paper's scheme") and "2 m = r1" in paper_line

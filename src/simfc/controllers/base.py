@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simfc.dynamics import clip_norm
-from simfc.scenario import FlockingSection
+from simfc.scenario import FlockingSection, SensingSection
 from simfc.vec import dot_rows
 
 FloatArray = NDArray[np.float64]
@@ -47,6 +47,9 @@ class FlockingParams:
             the band's edge, which must still be inside [r1, r2].
         alt_gain: the vehicles' altitude-hold gain (1/s, ``vehicle.altitude_gain_per_s``): a
             vertical command of ``v`` m/s holds a UAV ``v / alt_gain`` m off its layer.
+        chase_clear: with ``priority``, a threatened UAV outside its band keeps the part of
+            its follow term that closes on no threat (else it drops the whole term): the layer
+            scheme where the fixes tell bearings (:func:`simfc.separation.hold_when_hemmed`).
     """
 
     r1: float
@@ -61,6 +64,7 @@ class FlockingParams:
     band_in: float = 0.0
     band_out: float = 0.0
     alt_gain: float = 1.0
+    chase_clear: bool = False
 
     @property
     def band(self) -> tuple[float, float]:
@@ -73,11 +77,14 @@ class FlockingParams:
         return self.r_threat if self.r_threat > 0.0 else self.r1
 
     @classmethod
-    def from_section(cls, s: FlockingSection) -> FlockingParams:
+    def from_section(
+        cls, s: FlockingSection, sensing: SensingSection | None = None
+    ) -> FlockingParams:
         from simfc.formation import Envelope
-        from simfc.separation import threat_radius
+        from simfc.separation import hold_when_hemmed, threat_radius
 
         layer = s.threat_scope == "layer"
+        sensing = sensing or SensingSection()
         env = Envelope.of(s.r1_m, s.r2_m)
         return cls(
             r1=s.r1_m,
@@ -85,11 +92,12 @@ class FlockingParams:
             k1=s.k1,
             k2=s.k2,
             v_max=s.v_max_mps,
-            r_threat=threat_radius(s),
+            r_threat=threat_radius(s, sensing),
             priority=layer,
             horizon_s=s.threat_horizon_s if layer else 0.0,
             band_in=env.inner if layer else 0.0,
             band_out=env.outer if layer else 0.0,
+            chase_clear=layer and hold_when_hemmed(sensing, s),
         )
 
 

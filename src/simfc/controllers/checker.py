@@ -31,7 +31,7 @@ from simfc.swarm import SwarmState, build_hierarchy, initial_positions
 
 def _observation(sc_spec: ControllerSpec, seed: int) -> tuple[Observation, FlockingParams]:
     sc = load("line", ["swarm.shape=[3,3]"])
-    params = FlockingParams.from_section(sc.flocking)
+    params = FlockingParams.from_section(sc.flocking, sc.sensing)
     h = build_hierarchy(sc.swarm, sc.flocking, sc.network.channel)
     rng = np.random.default_rng(seed)
     pos = initial_positions(sc.swarm, h, np.zeros(2), 0.0, params.r1, rng)

@@ -130,6 +130,40 @@ def closing_cancel(
     return out
 
 
+def clear_of_threats(
+    v: FloatArray, pair_i: IntArray, offset: FloatArray, threat: BoolArray, passes: int = 3
+) -> FloatArray:
+    """``v`` ``(n, 3)`` less, row by row, its horizontal components toward the row's threats
+    (``offset = q_i - q_j``): the follow term of a threatened UAV outside its band, which may
+    chase its leader only in a direction that closes on no threat. Each pass takes out the
+    component toward the threat it closes on fastest; a row that still closes on one after
+    ``passes`` passes is zeroed."""
+    out = v.copy()
+    if len(pair_i) == 0 or not np.any(threat):
+        return out
+    idx = pair_i[threat]
+    toward = -offset[threat].copy()
+    toward[:, 2] = 0.0
+    d = norm_rows(toward)
+    ok = d > 1e-6
+    idx, u = idx[ok], toward[ok] / d[ok, None]
+    for k in range(passes + 1):
+        dot = dot_rows(out[idx], u)
+        closing = dot > 1e-9
+        if not np.any(closing):
+            break
+        if k == passes:
+            out[np.unique(idx[closing])] = 0.0
+            break
+        # per row, the threat closed on fastest
+        order = np.lexsort((dot, idx))
+        last = np.r_[idx[order][1:] != idx[order][:-1], True]
+        pick = order[last]
+        pick = pick[dot[pick] > 1e-9]
+        out[idx[pick]] -= u[pick] * dot[pick, None]
+    return out
+
+
 def speed_limit_alpha(
     v2: FloatArray, vL: FloatArray, v_max: float
 ) -> tuple[FloatArray, FloatArray]:
@@ -213,7 +247,9 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
     The command is horizontal, but for the layer separation scheme's vertical resolution
     (:func:`vertical_resolution`), whose offset rides on the altitude hold. With
     ``params.priority`` the repulsion is kept whole and eq. (8)'s alpha scales the follow
-    term alone: ``alpha v_follow + (v_L + v_threat)``.
+    term alone: ``alpha v_follow + (v_L + v_threat)``; a threatened UAV drops the follow term,
+    or with ``params.chase_clear`` keeps the part of it that closes on no threat
+    (:func:`clear_of_threats`).
     """
     qL, vL = predict_leader(obs)
     grad = follow_gradient(obs.pos - qL, *params.band)
@@ -238,7 +274,11 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
     if params.priority:
         # separation first: a UAV with a threat does not chase its leader meanwhile
         threatened = np.any(v_sep != 0.0, axis=1)
-        v2[threatened] = 0.0
+        if params.chase_clear:
+            # outside its band, it follows in the directions that close on no threat
+            v2 = clear_of_threats(v2, obs.pair_i, obs.pair_offset, obs.pair_threat)
+        else:
+            v2[threatened] = 0.0
         alpha, base = speed_limit_alpha(v2, vL + v_sep, params.v_max)
     else:
         v2 += v_sep

@@ -450,12 +450,17 @@ def separation_line(overrides: list[str]) -> str:
     """One sentence naming the separation scheme the runs used (``docs/safety.md``)."""
     from simfc import scenario as scn
     from simfc.network.topology import plan_of
-    from simfc.separation import threat_radius
+    from simfc.separation import hold_when_hemmed, threat_radius
     from simfc.swarm import build_hierarchy
 
     s = scn.load("line", overrides)
     f = s.flocking
     plan = plan_of(s.network.channel, build_hierarchy(s.swarm, f, s.network.channel))
+    chase = (
+        ", threatened followers outside their band chasing clear of threats"
+        if hold_when_hemmed(s.sensing, f)
+        else ""
+    )
     if f.threat_scope == "siblings":
         return (
             f"Separation: the paper's scheme (siblings only, threat radius {threat_radius(f):g} "
@@ -464,8 +469,9 @@ def separation_line(overrides: list[str]) -> str:
         )
     return (
         f"Separation: the layer scheme (docs/safety.md): every UAV of one's layer heard on the "
-        f"layer's channel (channel plan {plan}), threat radius {threat_radius(f):g} m now or "
-        f"within {f.threat_horizon_s:g} s, vertical resolution; clock phases spread over "
+        f"layer's channel (channel plan {plan}), threat radius "
+        f"{threat_radius(f, s.sensing):.3g} m now or within {f.threat_horizon_s:g} s, vertical "
+        f"resolution{chase}; clock phases spread over "
         f"{s.network.tick_spread_s * 1e3:g} ms. The paper's scheme: --set "
         "flocking.threat_scope=siblings --set network.channel.channel_plan=per-cluster --set "
         "network.tick_spread_s=0 (and --set protocol.status_request_s=0: Algorithm 2 without "
