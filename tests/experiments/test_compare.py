@@ -54,10 +54,15 @@ def test_the_command_prints_the_table_and_writes_compare_json(
             "--out", str(tmp_path), *sets)  # fmt: skip
     assert p.returncode == 0, p.stderr
     assert "ideal vs channel" in p.stdout and "NTAD" in p.stdout
-    assert "no receptions offered on either backend: beacon" in p.stdout
     data = json.loads((tmp_path / "compare.json").read_text())
     assert data["backends"] == ["ideal", "channel"]
-    assert data["mean"]["ideal"]["beacon_delivery"] is None  # NaN is written as null
+    # the kinds nothing was offered of (NaN, written as null) are named, not tabled: the
+    # 15 s line has no location message to a threat set
+    empty = [k for k, v in data["mean"]["ideal"].items() if v is None]
+    assert "location_delivery" in empty
+    assert all(data["mean"]["channel"][k] is None for k in empty)
+    note = [ln for ln in p.stdout.splitlines() if ln.startswith("no receptions offered")]
+    assert len(note) == 1 and sorted(note[0].split(": ", 1)[1].split(", ")) == sorted(empty)
 
 
 @pytest.mark.parametrize(
