@@ -520,7 +520,13 @@ def test_frames_for_others_give_rss_samples_to_those_on_the_channel(
     assert got is not None
     dst, src, rss, d, listens = got
     assert len(dst) > 500 and np.all(dst != src) and np.all(listens)
-    assert d.max() < 24.0  # the neighbour list's cutoff: 4 r_t
+    from simfc import controllers
+    from simfc.world import build_world
+
+    params = build_world(scenario.load("line", dense)).params
+    cutoff = controllers.spec("simfc").neighbor_radius(params)
+    assert cutoff == pytest.approx(params.threat + 3.0 * 6.0)  # r_t + 3 (r1 + max(r1, 4 m))
+    assert d.max() < cutoff  # the neighbour list's cutoff
     resid = rss - rss_dbm(d, -26.4, 2.0)  # all on 5 GHz cluster channels here
     assert abs(resid.mean()) < 0.25 and abs(resid.std() - 2.0) < 0.25
     off = _overheard(monkeypatch, scenario.load("line", [*dense, "sensing.rss.overhear=false"]))

@@ -12,7 +12,11 @@ from simfc.errors import InputError
 
 
 def _threat_radius(params: FlockingParams) -> float:
-    return (4.0 if params.horizon_s > 0 else 2.0) * params.threat
+    # a threat radius widened for the receivers' errors (simfc.separation.threat_radius)
+    # widens the neighbour radius by as much, not four times as much: the horizon's reach
+    # is a closing speed's, not the receivers'
+    base = min(params.threat, params.r1 + max(params.r1, 4.0))
+    return params.threat + (3.0 if params.horizon_s > 0 else 1.0) * base
 
 
 @dataclass(frozen=True)
@@ -23,7 +27,8 @@ class ControllerSpec:
         control: the pure control function.
         neighbor_radius: the radius (m) within which a UAV must know its neighbours, as a
             function of the parameters (SIMFC: twice the threat radius, four times with a
-            threat horizon).
+            threat horizon; a radius widened for the receivers' errors adds the widening
+            once: ``r_t + 3 min(r_t, r1 + max(r1, 4 m))``).
         neighbors: which neighbours count: ``"siblings"`` (same leader, the paper's N_i) or
             ``"all"`` (every UAV in range, as boids and Olfati-Saber flock).
         messaging: ``"simfc"`` (Algorithm 2: adaptive leader period, threat-set gating) or
