@@ -61,8 +61,10 @@ def test_the_command_prints_the_table_and_writes_compare_json(
     empty = [k for k, v in data["mean"]["ideal"].items() if v is None]
     assert "location_delivery" in empty
     assert all(data["mean"]["channel"][k] is None for k in empty)
-    note = [ln for ln in p.stdout.splitlines() if ln.startswith("no receptions offered")]
-    assert len(note) == 1 and sorted(note[0].split(": ", 1)[1].split(", ")) == sorted(empty)
+    marker = "no receptions offered on either backend: "
+    assert p.stdout.count(marker) == 1
+    note = p.stdout.split(marker, 1)[1].split("written", 1)[0]  # rich wraps it at 80 columns
+    assert sorted(" ".join(note.split()).split(", ")) == sorted(empty)
 
 
 @pytest.mark.parametrize(
