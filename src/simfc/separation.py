@@ -40,6 +40,12 @@ BoolArray = NDArray[np.bool_]
 GNSS_MARGIN_SIGMAS = 2.5  # the layer scheme's threat radius covers this many pair-offset sigmas
 
 
+def scheme_radius(r1_m: float) -> float:
+    """The layer scheme's threat radius before any widening for the receivers' errors (m):
+    ``r1 + max(r1, 4 m)``."""
+    return r1_m + max(r1_m, 4.0)
+
+
 def threat_radius(section: FlockingSection, sensing: SensingSection | None = None) -> float:
     """The radius of the threat set (m): as given, else r1 for the paper's scheme and
     ``r1 + max(r1, 4 m)`` for the layer scheme, widened to ``r1 + 2.5 sigma`` where a pair's
@@ -52,7 +58,7 @@ def threat_radius(section: FlockingSection, sensing: SensingSection | None = Non
         return section.threat_radius_m
     if section.threat_scope == "siblings":
         return section.r1_m
-    margin = max(section.r1_m, 4.0)
+    margin = scheme_radius(section.r1_m) - section.r1_m
     if sensing is not None and sensing.mode != "ideal" and bearings_trusted(sensing, section):
         from simfc.sensing import bearing_sigma_m
 

@@ -15,7 +15,9 @@ def _threat_radius(params: FlockingParams) -> float:
     # a threat radius widened for the receivers' errors (simfc.separation.threat_radius)
     # widens the neighbour radius by as much, not four times as much: the horizon's reach
     # is a closing speed's, not the receivers'
-    base = min(params.threat, params.r1 + max(params.r1, 4.0))
+    from simfc.separation import scheme_radius
+
+    base = min(params.threat, scheme_radius(params.r1))
     return params.threat + (3.0 if params.horizon_s > 0 else 1.0) * base
 
 
