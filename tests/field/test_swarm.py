@@ -94,7 +94,11 @@ def test_swarm_up_prototype(tmp_path: Path, autopilot: str) -> None:
     err = np.hypot(*(root[:, :2] - path).T)
     assert float(np.sqrt(np.mean(err**2))) < 1.5 and float(err.max()) < 4.0
     assert root[-1, 1] > 10.0  # it turned the corner at x = 100 m
-    assert np.all(np.abs(root[:, 2] - 20.0) < 1.0)  # at its layer's altitude
+    # at its layer's altitude, but for the vertical resolution of a threat, which takes it at
+    # most dz_max off its layer (the layer scheme: the root gives way vertically too)
+    dz = np.abs(root[:, 2] - 20.0)
+    assert world.params.dz_max == pytest.approx(1.5)  # min(1.5 r1, (gap - r1) / 2)
+    assert np.all(dz < world.params.dz_max + 0.3) and np.median(dz) < 0.1
     # every follower stayed within [r1, r2] of its leader after convergence
     r1, r2 = sc.flocking.r1_m, sc.flocking.r2_m
     for fol, lead in (("L12", "L11"), ("F11", "L11"), ("F21", "L12")):
