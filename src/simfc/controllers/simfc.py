@@ -142,7 +142,7 @@ def clear_of_threats(
     if len(pair_i) == 0 or not np.any(threat):
         return out
     idx = pair_i[threat]
-    toward = -offset[threat].copy()
+    toward = -offset[threat]  # a new array
     toward[:, 2] = 0.0
     d = norm_rows(toward)
     ok = d > 1e-6
@@ -272,13 +272,12 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
     v2[:, 2] = 0.0
     v_sep[:, 2] = 0.0
     if params.priority:
-        # separation first: a UAV with a threat does not chase its leader meanwhile
-        threatened = np.any(v_sep != 0.0, axis=1)
+        # separation first: a UAV with a threat does not chase its leader meanwhile, or
+        # (chase_clear) outside its band only in the directions that close on no threat
         if params.chase_clear:
-            # outside its band, it follows in the directions that close on no threat
             v2 = clear_of_threats(v2, obs.pair_i, obs.pair_offset, obs.pair_threat)
         else:
-            v2[threatened] = 0.0
+            v2[np.any(v_sep != 0.0, axis=1)] = 0.0
         alpha, base = speed_limit_alpha(v2, vL + v_sep, params.v_max)
     else:
         v2 += v_sep

@@ -449,29 +449,26 @@ def _ns3_points(conditions: list[str], seeds: list[int], extra: list[str]) -> li
 def separation_line(overrides: list[str]) -> str:
     """One sentence naming the separation scheme the runs used (``docs/safety.md``)."""
     from simfc import scenario as scn
+    from simfc.controllers.base import FlockingParams
     from simfc.network.topology import plan_of
-    from simfc.separation import hold_when_hemmed, threat_radius
     from simfc.swarm import build_hierarchy
 
     s = scn.load("line", overrides)
     f = s.flocking
+    p = FlockingParams.from_section(f, s.sensing)  # what the runs' controllers use
     plan = plan_of(s.network.channel, build_hierarchy(s.swarm, f, s.network.channel))
-    chase = (
-        ", threatened followers outside their band chasing clear of threats"
-        if hold_when_hemmed(s.sensing, f)
-        else ""
-    )
+    chase = ", threatened followers outside their band chasing clear of threats"
     if f.threat_scope == "siblings":
         return (
-            f"Separation: the paper's scheme (siblings only, threat radius {threat_radius(f):g} "
+            f"Separation: the paper's scheme (siblings only, threat radius {p.threat:g} "
             f"m = r1; channel plan {plan}; clock phases spread over "
             f"{s.network.tick_spread_s * 1e3:g} ms)."
         )
     return (
         f"Separation: the layer scheme (docs/safety.md): every UAV of one's layer heard on the "
         f"layer's channel (channel plan {plan}), threat radius "
-        f"{threat_radius(f, s.sensing):.3g} m now or within {f.threat_horizon_s:g} s, vertical "
-        f"resolution{chase}; clock phases spread over "
+        f"{p.threat:.3g} m now or within {f.threat_horizon_s:g} s, vertical "
+        f"resolution{chase if p.chase_clear else ''}; clock phases spread over "
         f"{s.network.tick_spread_s * 1e3:g} ms. The paper's scheme: --set "
         "flocking.threat_scope=siblings --set network.channel.channel_plan=per-cluster --set "
         "network.tick_spread_s=0 (and --set protocol.status_request_s=0: Algorithm 2 without "
