@@ -100,6 +100,11 @@ CASES: list[tuple[str, str, list[str]]] = [
     ),
     ("uneven tree waypoints", "line", [*UNEVEN, "trajectory.kind=waypoints", WAYPOINTS]),
     ("size 200 circle", "circle", ["swarm.size=200"]),
+    (
+        "size 500 circle, wind 6",
+        "circle",
+        ["swarm.size=500", "wind.mean_mps=6", "wind.gust_sigma_mps=1.5", "scenario.duration_s=60"],
+    ),
     ("crossing clusters", "line", CROSSING),
     ("crossing clusters, ideal", "line", [*CROSSING, "sensing.mode=ideal"]),
     ("size 1000 line", "line", ["swarm.size=1000", "pingall.enabled=false"]),

@@ -282,6 +282,7 @@ def test_stale_leader_knowledge_breaks_links_and_loses_pings() -> None:
         "trajectory.waypoints_m=[[0,0],[400,0],[400,400],[0,400]]",
         "protocol.omega_threshold_radps=10",
         "protocol.speed_threshold_mps=100",
+        "protocol.status_drift_m=0",  # Algorithm 2 as printed: a turn is not a drift here
         "sensing.rss.q=2.5",
         "pingall.start_s=2",
         "scenario.duration_s=90",

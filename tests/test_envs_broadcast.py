@@ -23,6 +23,7 @@ from simfc.results import metrics_json
 
 SHORT = ["scenario.duration_s=5"]
 MEDIUM = ["scenario.duration_s=20"]
+PRINTED = ["protocol.status_drift_m=0", "protocol.status_repeats=0"]  # Algorithm 2 as printed
 
 
 def run_metrics(scenario: str, overrides: list[str], seed: int) -> dict:
@@ -56,7 +57,7 @@ def test_algorithm2_as_policy_is_simfc_run(scenario: str, timing: list[str]) -> 
     env = BroadcastEnv(scenario, MEDIUM + timing)
     rule = Algorithm2Rule(env.core)
     _, _, metrics = fly(env, 5, lambda _: rule()[0], rule.reset)
-    assert metrics == run_metrics(scenario, MEDIUM + timing, 5)
+    assert metrics == run_metrics(scenario, MEDIUM + timing + PRINTED, 5)
 
 
 def test_rule_with_other_periods_is_simfc_run_with_those_periods() -> None:
@@ -64,7 +65,7 @@ def test_rule_with_other_periods_is_simfc_run_with_those_periods() -> None:
     rule = Algorithm2Rule(env.core, T21_s=3.0, T22_s=5.0)
     _, _, metrics = fly(env, 9, lambda _: rule()[0], rule.reset)
     timing = ["timing.T21_s=3", "timing.T22_s=5"]
-    assert metrics == run_metrics("line", MEDIUM + timing, 9)
+    assert metrics == run_metrics("line", MEDIUM + timing + PRINTED, 9)
 
 
 @pytest.mark.parametrize("cost", [0.0, 0.1, 2.0])

@@ -334,12 +334,17 @@ def test_every_backend_honours_the_loss(backend: str) -> None:
 
 def _deaf_f12_start(until_s: float, *extra: str) -> tuple[Any, int, Any, Any]:
     """The paper's line (40 s) with every reception of F12 lost from 20 s to ``until_s``: the
-    scenario, F12's index and the run's first ``(sim, carry)``."""
+    scenario, F12's index and the run's first ``(sim, carry)``. Its leader keeps Algorithm 2's
+    periods (no statuses on drift and no copies: those come at the leader's manoeuvres, and
+    F12 manoeuvres on them now and then, beaconing fast; the tests here are of F12's
+    deafness and of its requests against the leader's own period)."""
     s = sc.load(
         "line",
         [
             "scenario.duration_s=40",
             f'faults.link=[{{loss = 1.0, uavs = ["F12"], from_s = 20, until_s = {until_s}}}]',
+            "protocol.status_drift_m=0",
+            "protocol.status_repeats=0",
             *extra,
         ],
     )

@@ -46,7 +46,11 @@ def test_state_change_is_sent_at_once_then_T21_until_steady() -> None:
     timing = TimingSection(T0_s=T0, T21_s=1.0, T22_s=5.0)
     # omega steps from 0 to 0.2 rad/s at t = 12.3 s and stays (a turn of constant rate)
     sent, st = run_leader(
-        timing, ProtocolSection(), lambda t: 10.0, lambda t: 0.2 if t >= 12.3 - 1e-9 else 0.0, 40.0
+        timing,
+        ProtocolSection(status_repeats=0),  # Algorithm 2 as printed
+        lambda t: 10.0,
+        lambda t: 0.2 if t >= 12.3 - 1e-9 else 0.0,
+        40.0,
     )
     assert 12.3 in sent  # immediate broadcast on the change, not at the next T22 tick (15 s)
     after = [s for s in sent if s > 12.3]
@@ -293,3 +297,237 @@ def test_a_leader_asked_for_its_status_sends_it_at_the_next_period() -> None:
     st, send = protocol.leader_step(timing, proto, st, 1.2, np.zeros(2), np.zeros(2))
     assert send.tolist() == [True, False]
     assert st.status_due[0] == pytest.approx(1.2 + timing.T22_s)
+
+
+def fly_leader(proto: ProtocolSection, track, duration: float, with_pos: bool = True):
+    """Drive one leader along ``track(t) -> (pos (3,), vel (3,), omega)``; the status send
+    times (the drift test sees ``pos`` and ``vel`` when ``with_pos``)."""
+    timing = TimingSection(T0_s=T0, T21_s=3.0, T22_s=5.0)
+    _, v0, w0 = track(0.0)
+    st = protocol.init(
+        timing,
+        proto,
+        np.array([True]),
+        np.array([math.hypot(v0[0], v0[1])]),
+        np.array([w0]),
+        np.random.default_rng(0),
+    )
+    sent = []
+    for k in range(round(duration / T0)):
+        t = k * T0
+        p, v, w = track(t)
+        st, send = protocol.leader_step(
+            timing,
+            proto,
+            st,
+            t,
+            np.array([math.hypot(v[0], v[1])]),
+            np.array([w]),
+            np.array([p]) if with_pos else None,
+            np.array([v]) if with_pos else None,
+        )
+        if send[0]:
+            sent.append(round(t, 6))
+    return sent
+
+
+def _arc_track(v: float, w: float, t_turn: float = 0.0):
+    """Straight east at ``v`` until ``t_turn``, then a left turn at ``w`` rad/s, computed on
+    the turn's circle (centre ``v / w`` to the left of the turn's start), not by eq. (9)."""
+
+    def track(t: float):
+        if t <= t_turn + 1e-9:
+            return np.array([v * t, 0.0, 100.0]), np.array([v, 0.0, 0.0]), 0.0
+        R, a = v / w, w * (t - t_turn)
+        p = np.array([v * t_turn + R * math.sin(a), R - R * math.cos(a), 100.0])
+        return p, np.array([v * math.cos(a), v * math.sin(a), 0.0]), w
+
+    return track
+
+
+def test_a_leader_on_the_arc_its_status_predicts_never_drifts() -> None:
+    """Flying the constant turn its last status carried, the leader is where eq. (9) puts it:
+    the drift test adds no status to Algorithm 2's T22 sequence."""
+    proto = ProtocolSection(status_drift_m=0.5)
+    sent = fly_leader(proto, _arc_track(10.0, 0.03, -1.0), 60.0)
+    assert sent == fly_leader(proto, _arc_track(10.0, 0.03, -1.0), 60.0, with_pos=False)
+    assert sent == [5.0 * k for k in range(12)]
+
+
+def test_a_turn_below_the_omega_threshold_is_sent_once_it_drifts_past_the_limit() -> None:
+    """A turn at 0.04 rad/s (below the 0.0524 rad/s threshold: Algorithm 2 never sees it as a
+    change) from t = 10 s, just after a status: the followers' straight-line prediction falls
+    behind the circle; the leader sends at the first period where it is more than
+    ``status_drift_m`` off; a drift is a change of state, so the next status is T21 later,
+    and T22 after that (the status carries the turn)."""
+    w, v, limit = 0.04, 10.0, 3.0
+    proto = ProtocolSection(status_drift_m=limit, status_repeats=0)
+    sent = fly_leader(proto, _arc_track(v, w, 10.0), 30.0)
+    # independent: the chord between the circle and the tangent line, first above the limit
+    R = v / w
+    first = next(
+        round(10.0 + k * T0, 6)
+        for k in range(1, 100)
+        if math.hypot(v * k * T0 - R * math.sin(w * k * T0), R - R * math.cos(w * k * T0)) > limit
+    )
+    assert 13.0 < first < 15.0  # well before the next T22 tick at 15 s
+    assert sent[:4] == [0.0, 5.0, 10.0, first]
+    # that status carries the turn: the prediction follows the circle from there, no more drift
+    assert sent[4:] == pytest.approx([first + 3.0, first + 8.0, first + 13.0])
+    # without the test, Algorithm 2 as printed: the T22 ticks alone
+    assert fly_leader(
+        ProtocolSection(status_drift_m=0.0, status_repeats=0), _arc_track(v, w, 10.0), 30.0
+    ) == [
+        0.0,
+        5.0,
+        10.0,
+        15.0,
+        20.0,
+        25.0,
+    ]
+
+
+def test_a_climb_is_sent_once_it_drifts_past_the_limit() -> None:
+    """Algorithm 2 tests horizontal speed and turn rate only; a leader that starts climbing
+    at 2.2 m/s at t = 10 s is 3 m above its prediction after 1.36 s: the status goes out at
+    11.4 s, carrying the climb; the next one T21 later, then T22 (the state is steady again)."""
+
+    def track(t: float):
+        dz = 2.2 * max(t - 10.0, 0.0)
+        return np.array([10.0 * t, 0.0, 50.0 + dz]), np.array([10.0, 0.0, 2.2 if t > 10 else 0]), 0
+
+    sent = fly_leader(ProtocolSection(status_drift_m=3.0, status_repeats=0), track, 25.0)
+    assert sent == pytest.approx([0.0, 5.0, 10.0, 11.4, 14.4, 19.4, 24.4])
+
+
+def test_gnss_noise_on_a_straight_line_does_not_trigger_the_drift_test() -> None:
+    """The own estimate a status carries jumps with every fix (the default receiver: 1.5 m
+    bias, 0.5 m noise); 3 m of drift is far beyond what the fixes alone move it by."""
+    rng = np.random.default_rng(7)
+    bias = rng.normal(0.0, 1.5, 2)
+    noise = rng.normal(0.0, 0.5, (400, 2))
+
+    def track(t: float):
+        e = bias + noise[round(t / T0) // 5]  # a fix every 0.5 s
+        return np.array([10.0 * t + e[0], e[1], 80.0]), np.array([10.0, 0.0, 0.0]), 0.0
+
+    assert fly_leader(ProtocolSection(status_drift_m=3.0), track, 100.0) == [
+        5.0 * k for k in range(20)
+    ]
+
+
+def test_status_drift_is_the_distance_to_eq_9s_prediction() -> None:
+    """protocol.status_drift against the closed form: a status at t = 2 s from (10, 0, 50),
+    heading north at 8 m/s, turning right at 0.1 rad/s, climbing 1 m/s; 3 s later eq. (9)
+    puts it on the circle of radius 80 m about (90, 0)."""
+    timing = TimingSection(T0_s=T0)
+    st = protocol.init(
+        timing,
+        ProtocolSection(),
+        np.array([True]),
+        np.zeros(1),
+        np.zeros(1),
+        np.random.default_rng(0),
+    )
+    assert np.isnan(protocol.status_drift(st, 1.0, np.zeros((1, 3))))[0]  # no status yet
+    st, _ = protocol.leader_step(
+        timing,
+        ProtocolSection(),
+        st,
+        2.0,
+        np.array([8.0]),
+        np.array([-0.1]),
+        np.array([[10.0, 0.0, 50.0]]),
+        np.array([[0.0, 8.0, 1.0]]),
+    )
+    a = 0.1 * 3.0
+    predicted = np.array([90.0 - 80.0 * math.cos(a), 80.0 * math.sin(a), 53.0])
+    here = predicted + np.array([3.0, -4.0, 12.0])
+    assert protocol.status_drift(st, 5.0, here[None, :])[0] == pytest.approx(13.0)
+
+
+@pytest.mark.parametrize("repeats", [1, 2])
+def test_a_changes_status_is_repeated_one_control_period_apart(repeats: int) -> None:
+    """A status sent on a change of state (omega steps at 12.3 s) goes out again at the next
+    ``status_repeats`` control periods, carrying their state; the T21 timer runs from the
+    change, and the steady statuses (on T22) are sent once."""
+    timing = TimingSection(T0_s=T0, T21_s=1.0, T22_s=5.0)
+    sent, st = run_leader(
+        timing,
+        ProtocolSection(status_repeats=repeats),
+        lambda t: 10.0,
+        lambda t: 0.2 if t >= 12.3 - 1e-9 else 0.0,
+        30.0,
+    )
+    copies = [round(12.3 + T0 * k, 6) for k in range(1, repeats + 1)]
+    assert sent == pytest.approx([0.0, 5.0, 10.0, 12.3, *copies, 13.3, 18.3, 23.3, 28.3])
+    assert int(st.changes[0]) == 1  # the copies are not changes
+    assert int(st.status_sent[0]) == len(sent)
+
+
+def test_a_drifts_status_is_repeated_too() -> None:
+    """The climb of test_a_climb_is_sent_once_it_drifts_past_the_limit: its drift status at
+    11.4 s and one copy at 11.5 s, then T21 from the drift."""
+
+    def track(t: float):
+        dz = 2.2 * max(t - 10.0, 0.0)
+        return np.array([10.0 * t, 0.0, 50.0 + dz]), np.array([10.0, 0.0, 2.2 if t > 10 else 0]), 0
+
+    sent = fly_leader(ProtocolSection(status_drift_m=3.0, status_repeats=1), track, 25.0)
+    assert sent == pytest.approx([0.0, 5.0, 10.0, 11.4, 11.5, 14.4, 19.4, 24.4])
+
+
+def test_the_simulators_statuses_carry_what_the_drift_test_compared() -> None:
+    """Through the whole loop (realistic sensing, channel backend, a three-layer swarm on
+    waypoints in wind): after every control period no leader is further than
+    ``status_drift_m`` from eq. (9) on its last status (it sent one if it was), every status
+    a follower takes in carries its leader's position estimate and velocity at the send (the
+    ones the test compares with), and the drift test adds statuses to Algorithm 2's."""
+    from simfc import loop
+    from simfc import scenario as scn
+    from simfc.network.base import MsgKind
+
+    over = [
+        "swarm.shape=[3,4,3]",
+        "trajectory.kind=waypoints",
+        "trajectory.waypoints_m=[[0,0],[300,0],[300,300]]",
+        "wind.mean_mps=4",
+        "wind.gust_sigma_mps=1",
+        "scenario.duration_s=30",
+    ]
+
+    def fly(extra: list[str]) -> int:
+        s = scn.load("line", [*over, *extra])
+        sim, carry = loop.init([s])
+        limit = s.protocol.status_drift_m
+        sent_at: dict[tuple[int, float], tuple[np.ndarray, np.ndarray]] = {}
+        checked = 0
+        while carry.k < sim.steps:
+            t = carry.k * sim.T0
+            sensed = loop.sense(sim, carry)
+            inbox = sensed.inbox
+            if inbox is not None:
+                for m in np.flatnonzero(inbox.kind == int(MsgKind.STATUS)):
+                    key = (int(inbox.hop_src[m]), round(float(inbox.t_sent[m]), 6))
+                    if key[1] >= 0.0 and key in sent_at:
+                        pos, vel = sent_at[key]
+                        assert np.array_equal(inbox.pos[m], pos)
+                        assert np.array_equal(inbox.vel[m], vel)
+                        checked += 1
+            before = carry.comms.proto.status_sent.copy()
+            carry = loop.advance(sim, carry, sensed, loop.command(sim, sensed))
+            p = carry.comms.proto
+            lead = np.flatnonzero(np.isfinite(p.status_due))
+            if limit > 0:
+                drift = protocol.status_drift(p, t, sensed.own_est)[lead]
+                assert np.all(drift <= limit + 1e-9)
+            for i in lead[p.status_sent[lead] > before[lead]].tolist():
+                sent_at[(i, round(t, 6))] = (p.ref_pos[i].copy(), p.ref_vel[i].copy())
+        loop.close(carry)
+        if limit > 0:
+            assert checked > 100
+        return int(carry.comms.proto.status_sent.sum())
+
+    with_drift = fly(["protocol.status_repeats=0"])
+    printed = fly(["protocol.status_repeats=0", "protocol.status_drift_m=0"])
+    assert with_drift > printed

@@ -103,7 +103,9 @@ def test_broadcasts_and_leader_ages_are_recorded(line_run: Path) -> None:
         assert np.all(gaps <= T22 + T0 + 1e-9)  # never longer than T22 (timers fire on a tick)
         assert np.all(gaps > 0)
         on_period = np.isclose(gaps, T22, atol=T0 + 1e-9) | np.isclose(gaps, T21, atol=T0 + 1e-9)
-        assert on_period.mean() > 0.5  # mostly on T21/T22; the rest are immediate changes
+        copies = np.isclose(gaps, T0)  # a change's status is sent again a period later
+        # mostly on T21/T22 or a change's copy; the rest are immediate changes and drifts
+        assert (on_period | copies).mean() > 0.5
     assert {r["id"] for r in sent} == {"L11", "L12", "L13"}  # only the leaders
     ages = pq.read_table(line_run / "leader_age.parquet")
     assert ages.num_rows == 8 * 101  # every follower at every recorded sample

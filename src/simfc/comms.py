@@ -520,6 +520,8 @@ class Comms(FaultsMixin):
             sensed.manoeuvring,
             sensed.beacon_needed,
             sensed.status_age,
+            sensed.own_est,  # what a status carries (the payload's "pos")
+            state.vel,
         )
         if self.faults is not None and np.any(self.faults.radio_off):
             on = ~self.faults.radio_off

@@ -124,6 +124,8 @@ class MessagingPolicy(Protocol):
         manoeuvring: BoolArray | None = None,
         needed: BoolArray | None = None,
         status_age: FloatArray | None = None,
+        pos: FloatArray | None = None,
+        vel: FloatArray | None = None,
     ) -> tuple[ProtocolState, Due]:
         """The timers after ``t`` and which rows send what at ``t``.
 
@@ -135,6 +137,9 @@ class MessagingPolicy(Protocol):
                 (:func:`simfc.separation.beacon_needed`; None: every row's).
             status_age: the age of each row's leader's last status (NaN: no leader; None:
                 nobody asks for one, :func:`simfc.protocol.request_step`).
+            pos, vel: ``(n, 3)`` the rows' position estimates and velocities, what a status
+                carries (for the leaders' drift test, :func:`simfc.protocol.leader_step`;
+                None: no drift test).
         """
         ...
 
@@ -194,8 +199,10 @@ class Algorithm2:
         manoeuvring: BoolArray | None = None,
         needed: BoolArray | None = None,
         status_age: FloatArray | None = None,
+        pos: FloatArray | None = None,
+        vel: FloatArray | None = None,
     ) -> tuple[ProtocolState, Due]:
-        st, status = protocol.leader_step(periods, section, st, t, speed, omega)
+        st, status = protocol.leader_step(periods, section, st, t, speed, omega, pos, vel)
         st, loc, bea = protocol.follower_step(periods, section, st, t, manoeuvring, needed)
         due = {MsgKind.STATUS: status, MsgKind.LOCATION: loc, MsgKind.BEACON: bea}
         if status_age is not None:
@@ -276,6 +283,8 @@ class PeriodicBroadcast:
         manoeuvring: BoolArray | None = None,
         needed: BoolArray | None = None,
         status_age: FloatArray | None = None,
+        pos: FloatArray | None = None,
+        vel: FloatArray | None = None,
     ) -> tuple[ProtocolState, Due]:
         st, fire, _ = protocol.follower_step(periods, section, st, t)
         return st, {MsgKind.STATUS: fire}

@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simfc.scenario import ProtocolSection, TimingSection
+from simfc.trajectory import arc
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -53,6 +54,11 @@ class ProtocolState:
         beacon_last: ``(n,)`` time of the last presence beacon (-inf: none yet).
         status_sent, changes: ``(n,)`` counts of status broadcasts and of state changes seen.
         request_last: ``(n,)`` time of the follower's last status request (-inf: none yet).
+        ref_pos, ref_vel: ``(n, 3)`` the position and velocity the last status carried (NaN:
+            none yet); ref_t: ``(n,)`` its time stamp. Eq. (9) on them is what the followers
+            predict (:func:`status_drift`).
+        repeats_left: ``(n,)`` copies of the last change's status still to send, one a
+            control period (``protocol.status_repeats``).
     """
 
     status_due: FloatArray
@@ -65,6 +71,10 @@ class ProtocolState:
     status_sent: NDArray[np.int64]
     changes: NDArray[np.int64]
     request_last: FloatArray
+    ref_pos: FloatArray
+    ref_vel: FloatArray
+    ref_t: FloatArray
+    repeats_left: NDArray[np.int64]
 
 
 @dataclass(frozen=True)
@@ -119,6 +129,10 @@ def init(
         status_sent=np.zeros(n, dtype=np.int64),
         changes=np.zeros(n, dtype=np.int64),
         request_last=np.full(n, -np.inf),
+        ref_pos=np.full((n, 3), np.nan),
+        ref_vel=np.full((n, 3), np.nan),
+        ref_t=np.full(n, np.nan),
+        repeats_left=np.zeros(n, dtype=np.int64),
     )
 
 
@@ -131,6 +145,23 @@ def state_changed(
     )
 
 
+def status_drift(st: ProtocolState, t: float, pos: FloatArray) -> FloatArray:
+    """How far each UAV is at ``t`` (``pos``, ``(n, 3)``, its own estimate) from where eq. (9)
+    puts it from its last status: the error of its followers' prediction, as far as the UAV
+    itself can tell (m, ``(n,)``; NaN before its first status)."""
+    v0 = st.ref_vel
+    tau = t - st.ref_t
+    xy, _ = arc(
+        st.ref_pos[:, :2],
+        np.hypot(v0[:, 0], v0[:, 1]),
+        np.arctan2(v0[:, 1], v0[:, 0]),
+        st.ref_omega,
+        tau,
+    )
+    dz = pos[:, 2] - (st.ref_pos[:, 2] + v0[:, 2] * tau)
+    return np.sqrt((pos[:, 0] - xy[:, 0]) ** 2 + (pos[:, 1] - xy[:, 1]) ** 2 + dz**2)
+
+
 def leader_step(
     timing: Periods,
     protocol: ProtocolSection,
@@ -138,31 +169,60 @@ def leader_step(
     t: float,
     speed: FloatArray,
     omega: FloatArray,
+    pos: FloatArray | None = None,
+    vel: FloatArray | None = None,
 ) -> tuple[ProtocolState, BoolArray]:
     """Algorithm 2 for the leaders at control time ``t``: who broadcasts status now.
 
     Args:
         speed, omega: ``(n,)`` each UAV's current horizontal speed and turn rate.
+        pos, vel: ``(n, 3)`` each UAV's position (its own estimate) and velocity, the status's
+            content. With ``protocol.status_drift_m`` above 0, a leader whose position has
+            drifted further than that from eq. (9)'s prediction of its last status counts as
+            changed and broadcasts at once, whatever its period (None: no such test, the
+            paper's Algorithm 2).
 
     Returns:
         The new timers and a ``(n,)`` mask of the UAVs that broadcast now.
     """
     changed = state_changed(protocol, speed, omega, st)
+    drifted = np.zeros(len(speed), dtype=bool)
+    if pos is not None and protocol.status_drift_m > 0.0:
+        with np.errstate(invalid="ignore"):
+            drifted = status_drift(st, t, pos) > protocol.status_drift_m
+        changed = changed | drifted
     leader = np.isfinite(st.status_due)
     due = leader & (t + EPS >= st.status_due)
     on_long = st.status_period >= timing.T22_s - EPS
-    immediate = leader & ~due & on_long & changed  # a change while on T22: send at once
-    send = due | immediate
-    period = np.where(send, np.where(changed, timing.T21_s, timing.T22_s), st.status_period)
+    # a change while on T22, or a drift on either period: send at once
+    immediate = leader & ~due & ((on_long & changed) | drifted)
+    timed = due | immediate
+    period = np.where(timed, np.where(changed, timing.T21_s, timing.T22_s), st.status_period)
+    # a change's status goes out again, one control period later, status_repeats times (a
+    # broadcast is never acknowledged; the copies carry the state of their own period)
+    again = leader & ~timed & (st.repeats_left > 0)
+    send = timed | again
+    left = np.where(
+        timed & changed, protocol.status_repeats, st.repeats_left - (send & (st.repeats_left > 0))
+    )
     new = replace(
         st,
-        status_due=np.where(send, t + period, st.status_due),
+        status_due=np.where(timed, t + period, st.status_due),
         status_period=period,
         ref_speed=np.where(send, speed, st.ref_speed),
         ref_omega=np.where(send, omega, st.ref_omega),
         status_sent=st.status_sent + send,
-        changes=st.changes + (send & changed),
+        changes=st.changes + (timed & changed),
+        repeats_left=left.astype(np.int64),
     )
+    if pos is not None and vel is not None:
+        sent = send[:, None]
+        new = replace(
+            new,
+            ref_pos=np.where(sent, pos, st.ref_pos),
+            ref_vel=np.where(sent, vel, st.ref_vel),
+            ref_t=np.where(send, t, st.ref_t),
+        )
     return new, send
 
 

@@ -325,6 +325,11 @@ class ProtocolSection(_Model):
     leader for one (a unicast STATUS_REQUEST, again every ``status_request_s`` while none
     comes), and the leader broadcasts its status at its next control period (0: never ask,
     the paper's Algorithm 2; ``docs/model.md``, "Status requests").
+    A leader more than ``status_drift_m`` from where eq. (9) puts it from its last status
+    (its followers' prediction, on its own position estimate) sends its status at once, a
+    change of state (0: never, the paper's Algorithm 2); a status sent on a change goes out
+    again at the next ``status_repeats`` control periods (0: once, the paper's; statuses are
+    never acknowledged; ``docs/model.md``, "Statuses on drift").
     Sizes are the UDP payloads of the wire format (``docs/wire-format.md``).
     """
 
@@ -334,6 +339,8 @@ class ProtocolSection(_Model):
     beacon_fast_s: lim.PeriodOrZero = 0.2
     beacon_on_demand: bool = True
     status_request_s: lim.PeriodOrZero = 2.0
+    status_drift_m: lim.MetresOrZero = 3.0
+    status_repeats: Annotated[int, Field(ge=0, le=5)] = 1
     status_bytes: lim.Payload = 57
     request_bytes: lim.Payload = 55
     location_bytes: lim.Payload = 55

@@ -114,19 +114,31 @@ def initial_state(world: World) -> SwarmState:
     """Everyone at the formation's start, flying the root's initial velocity (Table 1)."""
     s0 = world.trajectory.sample(0.0)
     heading = math.atan2(s0.vel[0, 1], s0.vel[0, 0])
-    pos = initial_positions(
-        world.scenario.swarm,
-        world.hierarchy,
-        s0.pos[0],
-        heading,
-        world.params.r1,
-        stream(world.scenario.scenario.seed, "init"),
-        world.params.r2,
-        # the start spacing is the scheme's, not widened for the receivers' errors: the
-        # shape chosen from swarm.size is laid out on the same radius (build_hierarchy)
-        threat_radius(world.scenario.flocking),
-        world.scenario.flocking.threat_scope,
-    )
+    sc = world.scenario
+
+    def lay_out(r_threat: float) -> FloatArray:
+        return initial_positions(
+            sc.swarm,
+            world.hierarchy,
+            s0.pos[0],
+            heading,
+            world.params.r1,
+            stream(sc.scenario.seed, "init"),
+            world.params.r2,
+            r_threat,
+            sc.flocking.threat_scope,
+        )
+
+    # the UAVs start outside the threat radius the run flies with, widened for the receivers'
+    # errors, where the formation holds it; else on the scheme's (the shape chosen from
+    # swarm.size is chosen on that one, build_hierarchy)
+    scheme, wide = threat_radius(sc.flocking), threat_radius(sc.flocking, sc.sensing)
+    try:
+        pos = lay_out(wide)
+    except InputError:
+        if wide == scheme:
+            raise
+        pos = lay_out(scheme)
     n = world.hierarchy.n
     vel = np.zeros((n, 3))
     vel[:, :2] = s0.vel[0]

@@ -185,3 +185,9 @@ def test_the_report_names_the_separation_scheme(rep) -> None:  # type: ignore[no
     assert "threat radius 6 m" in ideal and "chasing clear" in ideal
     paper_line = separation_line(["flocking.threat_scope=siblings"])
     assert paper_line.startswith("Separation: the paper's scheme") and "2 m = r1" in paper_line
+    # the leaders' statuses beyond Algorithm 2's, as the runs' protocol section has them
+    assert "on a drift of 3 m from eq. (9), a change's status sent twice" in text
+    printed = separation_line(["protocol.status_drift_m=0", "protocol.status_repeats=0"])
+    assert "drift of" not in printed and "sent twice" not in printed
+    assert "a drift of 5 m" in separation_line(["protocol.status_drift_m=5"])
+    assert "sent 3 times" in separation_line(["protocol.status_repeats=2"])

@@ -10,6 +10,7 @@ command and the same threat set, period after period.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -188,3 +189,33 @@ def test_a_field_leader_answers_a_status_request_and_a_late_follower_asks() -> N
     late = sc.timing.T22_s + sc.protocol.status_request_s
     assert asked and asked[0][0] >= late and all(dst == 0 for _, dst in asked)
     assert [t for t, _ in asked][:2] == pytest.approx([asked[0][0], asked[0][0] + 2.0])
+
+
+def test_a_field_leader_sends_its_status_when_it_drifts_off_its_last_one() -> None:
+    """The field core runs the simulator's drift test on the agent's own position: a leader
+    agent that starts climbing at 2 m/s at t = 1 s (Algorithm 2's speed and turn-rate test
+    sees nothing) sends its status once it is more than ``status_drift_m`` (3 m) above where
+    its last status puts it, then a copy a control period later; without the position
+    (``pos=None``) it keeps to its T22 timer."""
+    sc = validate({**RAW, "flocking": {**RAW["flocking"], "controller": "simfc"}})
+    assert sc.protocol.status_drift_m == 3.0 and sc.protocol.status_repeats == 1
+    T0 = sc.timing.T0_s
+
+    def statuses(with_pos: bool) -> list[float]:
+        lead = AgentCore(sc, 0)  # L11
+        lead.start_protocol(0.0, 10.0)
+        sent = []
+        for k in range(round(4.0 / T0)):
+            t = k * T0
+            climb = 2.0 if t > 1.0 + 1e-9 else 0.0
+            pos = np.array([10.0 * t, 0.0, 100.0 + 2.0 * max(t - 1.0, 0.0)])
+            vel = np.array([10.0, 0.0, climb])
+            out = lead.due(t, 10.0, False, pos if with_pos else None, vel if with_pos else None)
+            if any(m.kind == MsgKind.STATUS for m in out):
+                sent.append(round(t, 6))
+        return sent
+
+    # 3 m above the level prediction after 1.5 s of climb: the first period past 2.5 s
+    first = round(1.0 + math.floor(1.5 / T0 + 1e-9) * T0 + T0, 6)
+    assert statuses(True) == pytest.approx([0.0, first, first + T0])
+    assert statuses(False) == [0.0]  # T22 = 5 s: nothing more before 4 s

@@ -76,8 +76,10 @@ class AgentStatus(Algorithm2):
         manoeuvring: BoolArray | None = None,
         needed: BoolArray | None = None,
         status_age: FloatArray | None = None,
+        pos: FloatArray | None = None,
+        vel: FloatArray | None = None,
     ) -> tuple[ProtocolState, Due]:
-        # (no status requests: when the leaders send is the agent's decision alone)
+        # (no status requests, no drift test: when the leaders send is the agent's decision)
         send = self.decision & self.is_leader
         changed = protocol.state_changed(section, speed, omega, st)
         st = replace(
@@ -174,7 +176,8 @@ class Algorithm2Rule:
 
     Call :meth:`reset` after the env's reset, then ``rule()`` before each step for the
     ``(R, L)`` action. Its timers start as ``simfc run``'s, so flying its actions gives the
-    metrics of ``simfc run`` with the same T21/T22 (``timing.T21_s``, ``timing.T22_s``).
+    metrics of ``simfc run`` with the same T21/T22 (``timing.T21_s``, ``timing.T22_s``) and
+    Algorithm 2 as printed (``protocol.status_drift_m = 0``, ``protocol.status_repeats = 0``).
     """
 
     def __init__(self, core: BroadcastCore, T21_s: float | None = None, T22_s: float | None = None):
@@ -203,7 +206,9 @@ class Algorithm2Rule:
         s = ep.carry.state
         speed = np.hypot(s.vel[:, 0], s.vel[:, 1])
         t = ep.carry.k * ep.sim.T0
-        section = ep.sim.scenario.protocol
+        # Algorithm 2 as printed: no copies of a change's status (and no drift test, which
+        # needs the leaders' position estimates of the step to come)
+        section = ep.sim.scenario.protocol.model_copy(update={"status_repeats": 0})
         self.st, send = protocol.leader_step(self.periods, section, self.st, t, speed, s.omega)
         return send[self.core.rows].reshape(self.core.R, self.core.L).astype(np.int8)
 

@@ -17,7 +17,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -28,6 +28,9 @@ from simfc.experiments.executors import check_executor_args
 from simfc.experiments.ledger import LEDGER_NAME, Ledger
 from simfc.experiments.sweep import SWEEP_FILES, RunItem, run_many, scenario_key
 from simfc.outdir import check_out_dir
+
+if TYPE_CHECKING:
+    from simfc.scenario import ProtocolSection
 
 WHICH = (
     "table2",
@@ -469,11 +472,25 @@ def separation_line(overrides: list[str]) -> str:
         f"layer's channel (channel plan {plan}), threat radius "
         f"{p.threat:.3g} m now or within {f.threat_horizon_s:g} s, vertical "
         f"resolution{chase if p.chase_clear else ''}; clock phases spread over "
-        f"{s.network.tick_spread_s * 1e3:g} ms. The paper's scheme: --set "
+        f"{s.network.tick_spread_s * 1e3:g} ms{_statuses(s.protocol)}. The paper's scheme: --set "
         "flocking.threat_scope=siblings --set network.channel.channel_plan=per-cluster --set "
-        "network.tick_spread_s=0 (and --set protocol.status_request_s=0: Algorithm 2 without "
-        "status requests)."
+        "network.tick_spread_s=0 (and --set protocol.status_request_s=0 --set "
+        "protocol.status_drift_m=0 --set protocol.status_repeats=0: Algorithm 2 without status "
+        "requests, statuses on drift or copies of a change's status)."
     )
+
+
+def _statuses(p: ProtocolSection) -> str:
+    """The leaders' statuses beyond Algorithm 2's, as REPORT.md's separation line names them."""
+    parts = []
+    if p.status_drift_m > 0:
+        parts.append(
+            f"a leader's status also sent on a drift of {p.status_drift_m:g} m from eq. (9)"
+        )
+    if p.status_repeats > 0:
+        times = "twice" if p.status_repeats == 1 else f"{p.status_repeats + 1} times"
+        parts.append(f"a change's status sent {times}")
+    return "; " + ", ".join(parts) if parts else ""
 
 
 def report_markdown(

@@ -371,7 +371,7 @@ class Agent:
                 self.reason = "mission time over"
                 self.done.set()
         speed = float(np.hypot(self.vel[0], self.vel[1]))
-        due = core.due(t, speed, ping_requests=flying)
+        due = core.due(t, speed, flying, self.pos, self.vel)
         if any(out.kind == MsgKind.STATUS for out in due):  # for the replay (docs/viewer.md)
             self.log.write({"type": "event", "t": t, "wall": time.time(), "event": "status_sent"})
         for out in due:

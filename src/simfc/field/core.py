@@ -402,16 +402,27 @@ class AgentCore:
             t0,
         )
 
-    def due(self, t: float, speed: float, ping_requests: bool = True) -> list[Outgoing]:
+    def due(
+        self,
+        t: float,
+        speed: float,
+        ping_requests: bool = True,
+        pos: FloatArray | None = None,
+        vel: FloatArray | None = None,
+    ) -> list[Outgoing]:
         """What Algorithm 2 (once started) and PingAll say this UAV sends at ``t``.
 
         ``ping_requests``: start PingAll rounds (replies to others' pings always go out).
+        ``pos``, ``vel``: ``(3,)`` the position and velocity a status would carry, for the
+        leader's drift test (:func:`simfc.protocol.leader_step`; None: no drift test).
         """
-        out = self._protocol(t, speed) if self.proto is not None else []
+        out = self._protocol(t, speed, pos, vel) if self.proto is not None else []
         out.extend(self._pings(t, ping_requests))
         return out
 
-    def _protocol(self, t: float, speed: float) -> list[Outgoing]:
+    def _protocol(
+        self, t: float, speed: float, pos: FloatArray | None, vel: FloatArray | None
+    ) -> list[Outgoing]:
         """The messaging core for this UAV's row, its addressed messages as Outgoing."""
         assert self.proto is not None
         sp, om = np.array([speed]), np.array([self.omega])
@@ -425,6 +436,8 @@ class AgentCore:
             self.manoeuvring,
             self.beacon_needed,
             self.status_age,
+            None if pos is None else np.asarray(pos, dtype=np.float64).reshape(1, 3),
+            None if vel is None else np.asarray(vel, dtype=np.float64).reshape(1, 3),
         )
         threat = np.array(self.threat, dtype=np.int64)
         addressed = self.policy.address(
