@@ -156,3 +156,67 @@ def test_a_size_too_big_for_the_layout_is_refused_in_one_line() -> None:
         build_hierarchy(SwarmSection(size=2000), FlockingSection())
     text = str(err.value)
     assert err.value.field == "swarm.size" and "per_layer_max_uavs" in text and "\n" not in text
+
+
+def _layer_gap(pos: np.ndarray, layer: np.ndarray) -> float:
+    """The least distance between two UAVs of one layer."""
+    least = np.inf
+    for lay in np.unique(layer):
+        p = pos[layer == lay]
+        if len(p) > 1:
+            gap = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
+            gap[np.diag_indices(len(p))] = np.inf
+            least = min(least, float(gap.min()))
+    return least
+
+
+@pytest.mark.parametrize(
+    ("overrides", "widened"),
+    [
+        (["swarm.size=200"], True),  # the dense swarm: laid out on the widened radius
+        (["swarm.shape=[4,3]", "flocking.r1_m=5"], True),
+        (["swarm.shape=[12]", "flocking.r2_m=16"], False),  # only the scheme's radius fits
+        (["swarm.shape=[8,8]", "flocking.r2_m=36"], False),
+        (["swarm.size=200", "sensing.mode=ideal"], False),  # no widening to lay out on
+    ],
+)
+def test_the_start_is_laid_out_on_the_widened_threat_radius_where_it_fits(
+    overrides: list[str], widened: bool
+) -> None:
+    """world.initial_state lays the formation out on the radius the run flies with (widened
+    for the receivers' errors) where the shape holds it: same-layer UAVs start at least
+    ``r_t + r1`` apart, outside each other's threat radius by r1; where it does not fit, on
+    the scheme's radius, and every follower is inside its envelope either way."""
+    from simfc import scenario as scn
+    from simfc.world import build_world, initial_state
+
+    s = scn.load("line", [*overrides, "scenario.duration_s=5"])
+    w = build_world(s)
+    pos = initial_state(w).pos
+    r1 = s.flocking.r1_m
+    wide, scheme = threat_radius(s.flocking, s.sensing), threat_radius(s.flocking)
+    gap = _layer_gap(pos, w.hierarchy.layer)
+    laid_on = wide if widened else scheme
+    assert gap >= laid_on + r1 - 1e-6
+    if widened:
+        assert wide > scheme  # the widening is real here
+    elif wide > scheme:  # it did not fit: the scheme's spacing, and nothing wider held
+        assert gap < wide + r1 - 1e-6
+    env = Envelope.of(r1, s.flocking.r2_m, laid_on)
+    f, lead = w.hierarchy.pairs()
+    d = np.linalg.norm(pos[f] - pos[lead], axis=1)
+    assert np.all(d >= env.inner - 1e-6) and np.all(d <= env.outer + 1e-6)
+
+
+@pytest.mark.parametrize(("shape", "r2"), [([12], 14.0), ([12], 16.0), ([6], 12.0), ([2], 10.0)])
+def test_a_tight_backbone_starts_outside_its_leaders_threat_radius(
+    shape: list[int], r2: float
+) -> None:
+    """The backbone's UAVs share the root's layer: a compact layout (r2 too tight for the
+    configured rings) once put them at the annulus's inner edge, 2 r1 = 4 m from the root at
+    its altitude, inside its 6 m threat radius; they start ``r_t + r1`` from it like any two
+    UAVs of one layer, or the formation is refused in one line."""
+    try:
+        check_formation(SwarmSection(shape=shape), FlockingSection(r2_m=r2))
+    except InputError as exc:
+        assert exc.field == "swarm" and "r2_m" in str(exc) and "\n" not in str(exc)

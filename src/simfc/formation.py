@@ -150,6 +150,8 @@ def tree_offsets(
         kids = children[lead]
         dz = np.abs(z[kids] - z[lead])
         inner = _horizontal(env.inner, float(dz.min()))
+        if float(dz.max()) < 1e-9:  # children on the leader's own layer (the backbone)
+            inner = max(inner, env.min_gap)  # start outside the leader's threat radius too
         outer = _horizontal(env.outer, float(dz.max()))
         e = float(max(extent[k] for k in kids))
         start = float(radius_of[lead]) if radius_of[lead] > 0 else inner
