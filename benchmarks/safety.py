@@ -6,7 +6,7 @@ the worst pair's fraction of samples outside [r1, r2] after the first 15 s, and 
 presence beacons' share (the separation scheme's message cost). The pass line is the issue's:
 0 collisions and every pair inside [r1, r2] in >= 99 % of its samples after 15 s.
 
-    python benchmarks/safety.py                 # the whole campaign (20 seeds; ~1 h on 2 cores)
+    python benchmarks/safety.py                 # the whole campaign (20 seeds; ~15 min on 2 cores)
     python benchmarks/safety.py --seeds 5 --quick
     python benchmarks/safety.py --scheme siblings   # the paper's sibling-only scheme
 """
