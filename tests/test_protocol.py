@@ -13,23 +13,50 @@ from simfc.scenario import ProtocolSection, TimingSection
 T0 = 0.1
 
 
-def run_leader(
-    timing: TimingSection, proto: ProtocolSection, speed_of, omega_of, duration: float
+def drive(
+    timing: TimingSection, proto: ProtocolSection, track, duration: float, with_pos: bool
 ) -> tuple[list[float], protocol.ProtocolState]:
-    """Drive one leader through ``duration`` seconds of control periods; return send times."""
-    rng = np.random.default_rng(0)
+    """Drive one leader along ``track(t) -> (pos (3,), vel (3,), omega)`` through
+    ``duration`` seconds of control periods: its status send times and its last timers (the
+    drift test sees ``pos`` and ``vel`` when ``with_pos``)."""
+    _, v0, w0 = track(0.0)
     st = protocol.init(
-        timing, proto, np.array([True]), np.array([speed_of(0.0)]), np.array([omega_of(0.0)]), rng
+        timing,
+        proto,
+        np.array([True]),
+        np.array([math.hypot(v0[0], v0[1])]),
+        np.array([w0]),
+        np.random.default_rng(0),
     )
     sent = []
     for k in range(round(duration / T0)):
         t = k * T0
+        p, v, w = track(t)
         st, send = protocol.leader_step(
-            timing, proto, st, t, np.array([speed_of(t)]), np.array([omega_of(t)])
+            timing,
+            proto,
+            st,
+            t,
+            np.array([math.hypot(v[0], v[1])]),
+            np.array([w]),
+            np.array([p]) if with_pos else None,
+            np.array([v]) if with_pos else None,
         )
         if send[0]:
             sent.append(round(t, 6))
     return sent, st
+
+
+def run_leader(
+    timing: TimingSection, proto: ProtocolSection, speed_of, omega_of, duration: float
+) -> tuple[list[float], protocol.ProtocolState]:
+    """Algorithm 2's test alone: a leader flying east at ``speed_of(t)``, turning at
+    ``omega_of(t)``, no positions."""
+
+    def track(t: float):
+        return np.zeros(3), np.array([speed_of(t), 0.0, 0.0]), omega_of(t)
+
+    return drive(timing, proto, track, duration, with_pos=False)
 
 
 @pytest.mark.parametrize("T22", [1.0, 3.0, 5.0, 8.0])
@@ -300,35 +327,8 @@ def test_a_leader_asked_for_its_status_sends_it_at_the_next_period() -> None:
 
 
 def fly_leader(proto: ProtocolSection, track, duration: float, with_pos: bool = True):
-    """Drive one leader along ``track(t) -> (pos (3,), vel (3,), omega)``; the status send
-    times (the drift test sees ``pos`` and ``vel`` when ``with_pos``)."""
-    timing = TimingSection(T0_s=T0, T21_s=3.0, T22_s=5.0)
-    _, v0, w0 = track(0.0)
-    st = protocol.init(
-        timing,
-        proto,
-        np.array([True]),
-        np.array([math.hypot(v0[0], v0[1])]),
-        np.array([w0]),
-        np.random.default_rng(0),
-    )
-    sent = []
-    for k in range(round(duration / T0)):
-        t = k * T0
-        p, v, w = track(t)
-        st, send = protocol.leader_step(
-            timing,
-            proto,
-            st,
-            t,
-            np.array([math.hypot(v[0], v[1])]),
-            np.array([w]),
-            np.array([p]) if with_pos else None,
-            np.array([v]) if with_pos else None,
-        )
-        if send[0]:
-            sent.append(round(t, 6))
-    return sent
+    """:func:`drive` with T21 = 3 s, T22 = 5 s: the status send times."""
+    return drive(TimingSection(T0_s=T0, T21_s=3.0, T22_s=5.0), proto, track, duration, with_pos)[0]
 
 
 def _arc_track(v: float, w: float, t_turn: float = 0.0):
@@ -387,16 +387,18 @@ def test_a_turn_below_the_omega_threshold_is_sent_once_it_drifts_past_the_limit(
     ]
 
 
+def _climb(t: float):
+    """East at 10 m/s at 50 m, climbing at 2.2 m/s from t = 10 s."""
+    dz = 2.2 * max(t - 10.0, 0.0)
+    return np.array([10.0 * t, 0.0, 50.0 + dz]), np.array([10.0, 0.0, 2.2 if t > 10 else 0]), 0
+
+
 def test_a_climb_is_sent_once_it_drifts_past_the_limit() -> None:
     """Algorithm 2 tests horizontal speed and turn rate only; a leader that starts climbing
     at 2.2 m/s at t = 10 s is 3 m above its prediction after 1.36 s: the status goes out at
     11.4 s, carrying the climb; the next one T21 later, then T22 (the state is steady again)."""
 
-    def track(t: float):
-        dz = 2.2 * max(t - 10.0, 0.0)
-        return np.array([10.0 * t, 0.0, 50.0 + dz]), np.array([10.0, 0.0, 2.2 if t > 10 else 0]), 0
-
-    sent = fly_leader(ProtocolSection(status_drift_m=3.0, status_repeats=0), track, 25.0)
+    sent = fly_leader(ProtocolSection(status_drift_m=3.0, status_repeats=0), _climb, 25.0)
     assert sent == pytest.approx([0.0, 5.0, 10.0, 11.4, 14.4, 19.4, 24.4])
 
 
@@ -469,11 +471,7 @@ def test_a_drifts_status_is_repeated_too() -> None:
     """The climb of test_a_climb_is_sent_once_it_drifts_past_the_limit: its drift status at
     11.4 s and one copy at 11.5 s, then T21 from the drift."""
 
-    def track(t: float):
-        dz = 2.2 * max(t - 10.0, 0.0)
-        return np.array([10.0 * t, 0.0, 50.0 + dz]), np.array([10.0, 0.0, 2.2 if t > 10 else 0]), 0
-
-    sent = fly_leader(ProtocolSection(status_drift_m=3.0, status_repeats=1), track, 25.0)
+    sent = fly_leader(ProtocolSection(status_drift_m=3.0, status_repeats=1), _climb, 25.0)
     assert sent == pytest.approx([0.0, 5.0, 10.0, 11.4, 11.5, 14.4, 19.4, 24.4])
 
 

@@ -129,10 +129,10 @@ def initial_state(world: World) -> SwarmState:
             sc.flocking.threat_scope,
         )
 
-    # the UAVs start outside the threat radius the run flies with, widened for the receivers'
-    # errors, where the formation holds it; else on the scheme's (the shape chosen from
-    # swarm.size is chosen on that one, build_hierarchy)
-    scheme, wide = threat_radius(sc.flocking), threat_radius(sc.flocking, sc.sensing)
+    # the UAVs start outside the threat radius the run flies with (world.params.threat,
+    # widened for the receivers' errors) where the formation holds it; else on the scheme's
+    # (the shape chosen from swarm.size is chosen on that one, build_hierarchy)
+    scheme, wide = threat_radius(sc.flocking), world.params.threat
     try:
         pos = lay_out(wide)
     except InputError:
