@@ -6,7 +6,7 @@ the worst pair's fraction of samples outside [r1, r2] after the first 15 s, and 
 presence beacons' share (the separation scheme's message cost). The pass line is the issue's:
 0 collisions and every pair inside [r1, r2] in >= 99 % of its samples after 15 s.
 
-    python benchmarks/safety.py                 # the whole campaign (20 seeds; ~15 min on 2 cores)
+    python benchmarks/safety.py                 # the whole campaign (20 seeds; ~20 min on 2 cores)
     python benchmarks/safety.py --seeds 5 --quick
     python benchmarks/safety.py --scheme siblings   # the paper's sibling-only scheme
 """
@@ -104,6 +104,13 @@ CASES: list[tuple[str, str, list[str]]] = [
         "size 500 circle, wind 6",
         "circle",
         ["swarm.size=500", "wind.mean_mps=6", "wind.gust_sigma_mps=1.5", "scenario.duration_s=60"],
+    ),
+    (
+        # a whole layer manoeuvring at once when the circle turns into the wind: the busy
+        # ratio's beacon slowdown and the MSDU lifetime keep its channel out of saturation
+        "size 800 circle, wind 6",
+        "circle",
+        ["swarm.size=800", "wind.mean_mps=6", "wind.gust_sigma_mps=1.5", "scenario.duration_s=60"],
     ),
     ("crossing clusters", "line", CROSSING),
     ("crossing clusters, ideal", "line", [*CROSSING, "sensing.mode=ideal"]),

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import pytest
@@ -245,24 +245,25 @@ def test_a_run_in_a_batch_is_bit_identical_to_the_run_alone(make_scenario) -> No
     assert metrics_json(grouped[2].metrics) == metrics_json(alone[1].metrics)
 
 
-def test_more_offered_load_means_more_collisions_and_lost_pings() -> None:
-    """Table 3's mechanism (a): on a shared channel, load costs collisions, then pings."""
+def line_metrics(*overrides: str) -> dict[str, Any]:
+    """``metrics.json`` of the built-in line with ``overrides``."""
     from simfc import scenario as sc
 
+    return simulate(sc.load("line", list(overrides))).metrics
+
+
+def test_more_offered_load_means_more_collisions_and_lost_pings() -> None:
+    """Table 3's mechanism (a): on a shared channel, load costs collisions, then pings."""
+
     def run(interval: float):  # type: ignore[no-untyped-def]
-        return simulate(
-            sc.load(
-                "line",
-                [
-                    "swarm.shape=[3,9]",
-                    'pingall.pattern="all-pairs"',
-                    f"pingall.interval_s={interval}",
-                    "pingall.start_s=2",
-                    "scenario.duration_s=12",
-                    *PAPER_SCHEME,
-                ],
-            )
-        ).metrics
+        return line_metrics(
+            "swarm.shape=[3,9]",
+            'pingall.pattern="all-pairs"',
+            f"pingall.interval_s={interval}",
+            "pingall.start_s=2",
+            "scenario.duration_s=12",
+            *PAPER_SCHEME,
+        )
 
     light, heavy = run(1.0), run(0.2)
     coll_light = light["network"]["attempt_failures"]["collision"]
@@ -270,6 +271,32 @@ def test_more_offered_load_means_more_collisions_and_lost_pings() -> None:
     assert coll_heavy > 5 * coll_light > 0
     assert heavy["ping_loss_ratio"] > 0.5 > 0.01 > light["ping_loss_ratio"]
     assert max(heavy["network"]["channel_busy_fraction"].values()) > 0.95
+
+
+def test_beacons_slow_down_where_the_radios_measure_a_saturated_channel() -> None:
+    """120 followers of one AP beaconing 600 bytes every control period offer the channel more
+    than it carries: unthrottled, nearly every beacon is lost; with the busy ratio's
+    congestion control fewer go out and more arrive, and the channel leaves saturation."""
+
+    def run(target: float):  # type: ignore[no-untyped-def]
+        return line_metrics(
+            "swarm.shape=[1,120]",
+            "scenario.duration_s=10",
+            "protocol.beacon_on_demand=false",
+            "protocol.beacon_s=0.1",
+            "protocol.location_bytes=600",
+            f"protocol.beacon_busy_target={target}",
+            "pingall.enabled=false",
+        )
+
+    free, dcc = run(0.0), run(0.5)
+    sent = [m["messages"]["beacon"]["messages"] for m in (free, dcc)]
+    ratio = [m["messages"]["beacon"]["delivery_ratio"] for m in (free, dcc)]
+    busy = [m["network"]["channel_busy_fraction"]["36"] for m in (free, dcc)]
+    assert sent[1] < 0.6 * sent[0]
+    assert ratio[0] < 0.1 and ratio[1] > 4 * ratio[0]
+    assert busy[0] > 0.99 > 0.8 > busy[1]
+    assert free["beacon_slowed_uav_steps"] == 0 < dcc["beacon_slowed_uav_steps"]
 
 
 def test_stale_leader_knowledge_breaks_links_and_loses_pings() -> None:

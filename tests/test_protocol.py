@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -141,6 +142,63 @@ def test_periodic_timer_shorter_than_control_period_fires_every_period() -> None
         fired += int(fire[0])
     assert fired == 10
     assert due[0] > 0.9
+
+
+# ------------------------------------------------------------ beacons under congestion
+
+
+def _beacon_counts(slow: np.ndarray, manoeuvring: bool) -> np.ndarray:
+    """Beacons and locations of followers whose beacon periods are stretched by ``slow``,
+    through 60 s of control periods (beacon_s 1 s, beacon_fast_s 0.2 s; ``manoeuvring``: all
+    of them)."""
+    timing = TimingSection(T0_s=T0, T1_s=1.0)
+    proto = ProtocolSection(beacon_s=1.0, beacon_fast_s=0.2)
+    n = len(slow)
+    st = protocol.init(
+        timing, proto, np.zeros(n, bool), np.zeros(n), np.zeros(n), np.random.default_rng(4)
+    )
+    st = replace(st, slow=slow)
+    man = np.full(n, manoeuvring)
+    count = np.zeros((2, n), dtype=int)
+    for k in range(600):
+        st, loc, bea = protocol.follower_step(timing, proto, st, k * T0, man)
+        count += np.vstack([bea, loc])
+    return count
+
+
+def test_the_beacon_slowdown_integrates_the_busy_ratios_excess_over_its_target() -> None:
+    proto = ProtocolSection()  # target 0.5
+    busy = np.array([0.25, 0.5, 1.0, 2.0])
+    slow = np.ones(4)
+    for _ in range(20):  # 2 s of control periods at a constant busy ratio
+        slow = protocol.congestion_step(proto, slow, busy, T0)
+    # by busy / target every SLOW_ADAPT_S (2 s), never below 1
+    assert slow == pytest.approx([1.0, 1.0, 2.0, 4.0])
+    for _ in range(60):
+        slow = protocol.congestion_step(proto, slow, busy, T0)
+    assert slow == pytest.approx([1.0, 1.0, 16.0, protocol.SLOW_MAX])
+    # quiet again: back to 1 at the same pace
+    for _ in range(20):
+        slow = protocol.congestion_step(proto, slow, np.full(4, 0.25), T0)
+    assert slow == pytest.approx([1.0, 1.0, 8.0, 10.0])
+    off = ProtocolSection(beacon_busy_target=0.0)
+    assert protocol.congestion_step(off, slow, busy, T0).tolist() == [1.0] * 4
+
+
+def test_slowed_beacons_go_out_that_many_times_less_often() -> None:
+    slow = np.array([1.0, 1.0, 2.0, 4.0])
+    free, loc_free = _beacon_counts(np.ones(4), manoeuvring=True)
+    fast, loc = _beacon_counts(slow, manoeuvring=True)
+    # every beacon_fast_s (beacon_s steady) times the factor; a factor of 1 is the very
+    # beacons of the unslowed pattern
+    assert fast[:2].tolist() == free[:2].tolist()
+    assert np.all(np.abs(fast[:2] - 300) <= 1)
+    assert abs(fast[2] - 150) <= 1 and abs(fast[3] - 75) <= 1
+    steady, _ = _beacon_counts(slow, manoeuvring=False)
+    assert np.all(np.abs(steady[:2] - 60) <= 1) and abs(steady[2] - 30) <= 1
+    assert abs(steady[3] - 15) <= 1
+    # locations (and statuses, leader_step) are never slowed
+    assert loc.tolist() == loc_free.tolist() and np.all(np.abs(loc - 60) <= 1)
 
 
 # ------------------------------------------------------------ presence beacons on demand

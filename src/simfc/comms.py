@@ -190,6 +190,7 @@ class Comms(FaultsMixin):
         self.age_max = np.zeros(R)
         self.age_samples = 0
         self.holding = np.zeros(R, dtype=np.int64)
+        self.slowed = np.zeros(R, dtype=np.int64)  # UAV-steps with beacons slowed
         self.logical = {int(k): np.zeros(R, dtype=np.int64) for k in MsgKind}
         self.offered = {int(k): np.zeros(R, dtype=np.int64) for k in MsgKind}
         self.delivered = {int(k): np.zeros(R, dtype=np.int64) for k in MsgKind}
@@ -510,6 +511,13 @@ class Comms(FaultsMixin):
         }
         pay = self._payload(t, state, sensed.own_est)
         speed = np.hypot(state.vel[:, 0], state.vel[:, 1])
+        busy = getattr(self.net, "busy_ratio", None)  # what the radios measure, if modelled
+        if busy is not None and self.sc.protocol.beacon_busy_target > 0.0:
+            slow = protocol.congestion_step(
+                self.sc.protocol, self.proto.slow, busy(), self.sc.timing.T0_s
+            )
+            self.proto = replace(self.proto, slow=slow)
+            self.slowed += np.bincount(self.rep[slow > 1.0], minlength=self.R)
         self.proto, due = self.policy.due(
             self.periods,
             self.sc.protocol,
@@ -654,6 +662,7 @@ class Comms(FaultsMixin):
             else 0.0,
             "leader_age_max_s": float(self.age_max[r]),
             "holding_uav_steps": int(self.holding[r]),
+            "beacon_slowed_uav_steps": int(self.slowed[r]),
         }
         if self.ping is not None:
             out.update(self.ping.summary(duration_s, int(a), int(b)))

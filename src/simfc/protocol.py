@@ -59,6 +59,8 @@ class ProtocolState:
             predict (:func:`status_drift`).
         repeats_left: ``(n,)`` copies of the last change's status still to send, one a
             control period (``protocol.status_repeats``).
+        slow: ``(n,)`` the factor (>= 1) on each UAV's beacon periods, from the busy ratio
+            its radio measures (:func:`congestion_step`; 1: not slowed).
     """
 
     status_due: FloatArray
@@ -75,6 +77,7 @@ class ProtocolState:
     ref_vel: FloatArray
     ref_t: FloatArray
     repeats_left: NDArray[np.int64]
+    slow: FloatArray
 
 
 @dataclass(frozen=True)
@@ -133,6 +136,7 @@ def init(
         ref_vel=np.full((n, 3), np.nan),
         ref_t=np.full(n, np.nan),
         repeats_left=np.zeros(n, dtype=np.int64),
+        slow=np.ones(n),
     )
 
 
@@ -309,6 +313,33 @@ def beacon_idle_s(
     return np.maximum(idle, beacon_s)
 
 
+SLOW_ADAPT_S = 2.0  # the beacon slowdown moves by busy / target in this time
+SLOW_MAX = 20.0  # ... up to this factor (a beacon at least every 20 beacon_s)
+
+
+def congestion_step(
+    protocol: ProtocolSection, slow: FloatArray, busy: FloatArray, dt: float
+) -> FloatArray:
+    """The factor on each UAV's beacon periods after a control period ``dt`` in which its radio
+    measured the busy ratio ``busy`` ``(n,)``: ``slow (busy / target) ** (dt / SLOW_ADAPT_S)``
+    within ``[1, SLOW_MAX]`` (``protocol.beacon_busy_target``; 0: always 1).
+
+    Congestion control of the presence beacons, after ETSI's decentralised congestion control
+    of vehicular beacons (TS 102 687) and LIMERIC's integral rule: while the channel is busier
+    than the target the beacons slow down, by the ratio every ``SLOW_ADAPT_S``, and speed up
+    again below it, so a channel whose load is mostly beacons settles at the target whatever
+    the number of UAVs on it. A layer whose UAVs all manoeuvre at once (a turn into the
+    wind) beacons every ``beacon_fast_s``, and on a channel carrying a few hundred UAVs that
+    is more than the medium holds (``docs/model.md``, "Beacons under congestion"). Statuses,
+    locations and requests are never slowed."""
+    target = protocol.beacon_busy_target
+    if target <= 0.0:
+        return np.ones(len(slow))
+    ratio = np.maximum(busy, 1e-3) / target
+    out: FloatArray = np.clip(slow * ratio ** (dt / SLOW_ADAPT_S), 1.0, SLOW_MAX)
+    return out
+
+
 def follower_step(
     timing: Periods,
     protocol: ProtocolSection,
@@ -332,12 +363,14 @@ def follower_step(
         New timers, ``(n,)`` mask of location senders, ``(n,)`` mask of beacon senders.
     """
     loc_due, loc = periodic_step(st.location_due, timing.T1_s, t)
-    period: float | FloatArray = protocol.beacon_s
+    slow = st.slow if np.any(st.slow > 1.0) else None
+    period: float | FloatArray = protocol.beacon_s if slow is None else protocol.beacon_s * slow
     due = st.beacon_due
     fast = protocol.beacon_fast_s
     if manoeuvring is not None and fast > 0 and protocol.beacon_s > 0 and np.any(manoeuvring):
-        due = np.where(manoeuvring & (due - t > fast + EPS), t, due)
-        period = np.where(manoeuvring, fast, protocol.beacon_s)
+        fast_p = fast if slow is None else fast * slow
+        due = np.where(manoeuvring & (due - t > fast_p + EPS), t, due)
+        period = np.where(manoeuvring, fast_p, period)
     bea_due, bea = periodic_step(due, period, t)
     idle = np.asarray(getattr(timing, "beacon_idle_s", 0.0), dtype=np.float64)  # a TimingSection: 0
     if needed is not None and np.any(idle > 0.0):

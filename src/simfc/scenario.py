@@ -330,6 +330,9 @@ class ProtocolSection(_Model):
     change of state (0: never, the paper's Algorithm 2); a status sent on a change goes out
     again at the next ``status_repeats`` control periods (0: once, the paper's; statuses are
     never acknowledged; ``docs/model.md``, "Statuses on drift").
+    Where a UAV's radio measures its channel busier than ``beacon_busy_target`` (the
+    ``channel`` backend's busy ratio), its beacon periods are stretched by ``busy / target``
+    (congestion control; 0: never; ``docs/model.md``, "Beacons under congestion").
     Sizes are the UDP payloads of the wire format (``docs/wire-format.md``).
     """
 
@@ -341,6 +344,7 @@ class ProtocolSection(_Model):
     status_request_s: lim.PeriodOrZero = 2.0
     status_drift_m: lim.MetresOrZero = 3.0
     status_repeats: Annotated[int, Field(ge=0, le=5)] = 1
+    beacon_busy_target: lim.BusyRatio = 0.5
     status_bytes: lim.Payload = 57
     request_bytes: lim.Payload = 55
     location_bytes: lim.Payload = 55
@@ -364,6 +368,7 @@ class ChannelSection(_Model):
     cw_min: lim.Window = 15
     retry_limit: lim.Retries = 7
     queue_packets: lim.QueueLength = 50
+    msdu_lifetime_ms: lim.MillisecondsOrZero = 524.288  # dot11MaxTransmitMSDULifetime, 512 TU
     cluster_channels: list[int] | None = None
     channel_plan: Literal["auto", "per-layer", "per-cluster"] = "auto"
     per_layer_max_uavs: Annotated[int, Field(ge=1)] = 200

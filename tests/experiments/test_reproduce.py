@@ -191,3 +191,5 @@ def test_the_report_names_the_separation_scheme(rep) -> None:  # type: ignore[no
     assert "drift of" not in printed and "sent twice" not in printed
     assert "a drift of 5 m" in separation_line(["protocol.status_drift_m=5"])
     assert "sent 3 times" in separation_line(["protocol.status_repeats=2"])
+    assert "beacons slowed on a channel busier than 0.5" in text
+    assert "beacons slowed" not in separation_line(["protocol.beacon_busy_target=0"])

@@ -287,6 +287,26 @@ def test_queue_overflow_drops_what_the_channel_cannot_carry() -> None:
     assert all(np.all(d.t_arrive >= T0) for d in late)
 
 
+def test_frames_older_than_the_msdu_lifetime_are_discarded() -> None:
+    n_msg = 400
+    phy = Phy.build(CH, RSS)
+    frame = phy.difs + 7.5 * phy.slot + phy.airtime(np.array([1400]), 6e6)[0]
+    frame += phy.sifs + phy.ack_s
+    fits = T0 / frame  # frames the channel carries in a period
+    for life_ms, want in ((524.288, 6 * fits), (0.0, n_msg)):
+        s, h = scenario({"shape": [1, 1]}, {"queue_packets": 1000, "msdu_lifetime_ms": life_ms})
+        r = Runner(s, h, seed=5)
+        pos = line_positions([0.0, 20.0])
+        r.send(pos, [0] * n_msg, [[1]] * n_msg, size=1400, spread=False)
+        r.idle(pos, 2.0)
+        st = r.stats()["kinds"]["PING_REQUEST"]
+        # 0.524 s: what six periods carried went out, the rest was discarded at 0.6 s
+        assert st["delivered"] == pytest.approx(want, abs=6)
+        assert st["delivered"] + st["lost"]["queue_drop"] + st["lost"]["retry_exhausted"] == n_msg
+        late = max(float(d.t_arrive.max()) for d in r.got if d.d)
+        assert late <= (0.6 + frame if life_ms else n_msg / fits * T0 + 0.1)
+
+
 def test_a_light_load_is_not_dropped() -> None:
     r, pos = pair(20.0)
     r.send(pos, [0] * 20, [[1]] * 20, size=1400, spread=False)
@@ -294,6 +314,28 @@ def test_a_light_load_is_not_dropped() -> None:
     st = r.stats()["kinds"]["PING_REQUEST"]
     assert st["lost"]["queue_drop"] == 0
     assert st["delivered"] == 20
+
+
+def test_busy_ratio_is_the_carrier_sense_neighbourhoods_offered_load() -> None:
+    # six followers of one AP, each a 48-byte beacon a period: each radio's busy ratio is
+    # six frames' DIFS + mean backoff + airtime per period (a clique), computed here
+    r, pos = cluster(6)
+    senders = [1, 2, 3, 4, 5]
+    for _ in range(80):  # 8 s: the 1 s average has settled (0.9 ** 80 of the start is left)
+        r.send(pos, senders, [[x for x in range(1, 7) if x != m] for m in senders],
+               broadcast=True, kind=int(MsgKind.BEACON), size=48)  # fmt: skip
+    phy = Phy.build(CH, RSS)
+    access = phy.difs + 0.5 * CH.cw_min * phy.slot + phy.airtime(np.array([48]), 6e6)[0]
+    busy = r.net.busy_ratio()  # type: ignore[attr-defined]
+    want = len(senders) * access / T0
+    assert busy[senders] == pytest.approx(want, rel=1e-3)
+    # the silent sixth measures the same channel (the mean of those who sent); the leader's
+    # uplink is the backbone channel, which carries only the routing protocol's HELLOs
+    assert busy[6] == pytest.approx(want, rel=1e-3)
+    assert busy[0] < 0.01 * want
+    # quiet for 3 s: the average decays by 0.9 a period
+    r.idle(pos, 3.0)
+    assert r.net.busy_ratio()[1] == pytest.approx(want * 0.9**30, rel=1e-3)  # type: ignore[attr-defined]
 
 
 # --------------------------------------------------------------------------- multi-hop

@@ -475,8 +475,9 @@ def separation_line(overrides: list[str]) -> str:
         f"{s.network.tick_spread_s * 1e3:g} ms{_statuses(s.protocol)}. The paper's scheme: --set "
         "flocking.threat_scope=siblings --set network.channel.channel_plan=per-cluster --set "
         "network.tick_spread_s=0 (and --set protocol.status_request_s=0 --set "
-        "protocol.status_drift_m=0 --set protocol.status_repeats=0: Algorithm 2 without status "
-        "requests, statuses on drift or copies of a change's status)."
+        "protocol.status_drift_m=0 --set protocol.status_repeats=0 --set "
+        "protocol.beacon_busy_target=0: Algorithm 2 without status requests, statuses on "
+        "drift, copies of a change's status or slowed beacons)."
     )
 
 
@@ -490,6 +491,8 @@ def _statuses(p: ProtocolSection) -> str:
     if p.status_repeats > 0:
         times = "twice" if p.status_repeats == 1 else f"{p.status_repeats + 1} times"
         parts.append(f"a change's status sent {times}")
+    if p.beacon_busy_target > 0:
+        parts.append(f"beacons slowed on a channel busier than {p.beacon_busy_target:g}")
     return "; " + ", ".join(parts) if parts else ""
 
 

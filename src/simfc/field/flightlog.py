@@ -482,6 +482,7 @@ def network_totals(flight: Flight, grid: FloatArray) -> dict[str, Any]:
         "leader_age_mean_s": float(ages.mean()) if len(ages) else None,
         "leader_age_max_s": float(ages.max()) if len(ages) else None,
         "holding_uav_steps": int(sum(int(np.sum(p == "HOLD")) for p in phases.values())),
+        "beacon_slowed_uav_steps": 0,  # an agent measures no busy ratio (docs/model.md)
     }
     if flight.scenario.pingall.enabled:
         out.update(

@@ -63,6 +63,9 @@ from simfc.swarm import Hierarchy
 _DELIVERY_FIELDS = tuple(f.name for f in fields(Deliveries))
 
 
+BUSY_WINDOW_S = 1.0  # the busy ratio's averaging time (an EWMA's time constant)
+
+
 @dataclass
 class _Out:
     """A period's deliveries: due now (statistics recorded) and arriving later."""
@@ -145,6 +148,9 @@ class ChannelNetwork(FrameSource):
         self._seq = self._bid = 0
         self._t = 0.0
         self._hop_rss: FloatArray = np.zeros((0, 1))  # mean RSS of the period's later hops, per job
+        # each UAV's radio's busy ratio of its uplink channel (an EWMA over ~1 s)
+        self._busy_ratio = np.zeros(n)
+        self._up_key = lay.key(self._up_ci, np.arange(n))
 
     # ------------------------------------------------------------------ small helpers
 
@@ -185,6 +191,7 @@ class ChannelNetwork(FrameSource):
                     F = take(F, np.argsort(rep, kind="stable"))
             rx = self._receptions(F)
             C = self._load(F, rx, dt)
+            self._measure_busy(C, dt)
             tl = Timeline(self._busy, self._touched, t, t1)
             level: tuple[Frames | None, Rx] = (F, rx)
             hops_only = False  # levels after the first: unicast hops only
@@ -192,11 +199,37 @@ class ChannelNetwork(FrameSource):
                 level = self._level(level[0], level[1], C, tl, out, deferred, tc_sent, hops_only)
                 hops_only = True
             tl.commit(self._busy)
+        else:
+            self._measure_busy(None, dt)
         self.counters.elapsed += dt
-        self._finish(deferred, tc_sent)
+        self._finish(deferred, tc_sent, t1)
         done = self._due(out, t1)
         self.counters.flush()
         return done
+
+    def busy_ratio(self) -> FloatArray:
+        """``(n,)`` the busy ratio each UAV's radio measures on its uplink channel: the load of
+        its carrier-sense neighbourhood (:attr:`.mac.Contention.rho`: DIFS, backoff, frames and
+        ACKs per second; above 1 the medium is saturated and frames queue), averaged over
+        about ``BUSY_WINDOW_S``. A UAV whose interface sent nothing in a period measures its
+        channel's mean over the interfaces that did (one carrier-sense clique in a compact
+        flock)."""
+        return self._busy_ratio
+
+    def _measure_busy(self, C: Contention | None, dt: float) -> None:
+        x = np.zeros(self.n)
+        if C is not None and len(C.key):
+            group = C.key // self.layout.n_max  # run and channel
+            ng = self.R * self.layout.n_chan
+            mean = np.bincount(group, weights=C.rho, minlength=ng) / np.maximum(
+                np.bincount(group, minlength=ng), 1
+            )
+            x = mean[self._up_key // self.layout.n_max]
+            at = np.minimum(C.key.searchsorted(self._up_key), len(C.key) - 1)
+            own = C.key[at] == self._up_key
+            x[own] = C.rho[at[own]]
+        w = min(1.0, dt / BUSY_WINDOW_S)
+        self._busy_ratio += w * (x - self._busy_ratio)
 
     def _load(self, F: Frames, rx: Rx, dt: float) -> Contention:
         """Contention of the period, from its level-0 frames and the later hops of its
@@ -426,8 +459,11 @@ class ChannelNetwork(FrameSource):
 
     # ------------------------------------------------------------------ end of the period
 
-    def _finish(self, deferred: list[Frames], tc_sent: list[tuple[IntArray, FloatArray]]) -> None:
-        """Queue limits on the frames left waiting; TCs applied; tables pruned."""
+    def _finish(
+        self, deferred: list[Frames], tc_sent: list[tuple[IntArray, FloatArray]], t1: float
+    ) -> None:
+        """Queue limits and the MSDU lifetime on the frames left waiting at ``t1``; TCs
+        applied; tables pruned."""
         D: Frames | None = cat(deferred)
         cn = self.counters
         self._bf = None
@@ -439,6 +475,10 @@ class ChannelNetwork(FrameSource):
             start = np.maximum.accumulate(np.where(first, np.arange(len(o)), 0))
             drop = np.zeros(len(D), dtype=bool)
             drop[o] = np.arange(len(o)) - start >= self.section.queue_packets
+            # 802.11's MSDU lifetime: a frame that has waited that long is discarded
+            life = self.section.msdu_lifetime_ms * 1e-3
+            if life > 0.0:
+                drop |= t1 - D.ready > life
             if any_(drop):
                 dj = D.job[drop & (D.job >= 0)]
                 if len(dj) and self._jobs is not None:
