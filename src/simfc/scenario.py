@@ -124,6 +124,9 @@ class FlockingSection(_Model):
     within this time, at the known velocities, is within the threat radius; it stays one for
     ``threat_hold_s`` after it last was (a noisy range must not switch a resolution on and
     off). See :mod:`simfc.separation`.
+    ``band_pull`` (layer scheme): inside the outer fifth of its band a follower is pulled back
+    by a quadratic well of this gain (default 0: eq. (4) as printed, no force inside the band;
+    an option: 0.1 cleared one dense case and broke another, ``docs/model.md``).
     ``root_gain_per_s`` is the root's path-tracking gain (the root flies its trajectory).
     """
 
@@ -137,6 +140,7 @@ class FlockingSection(_Model):
     threat_radius_m: lim.Metres | None = None
     threat_horizon_s: lim.DurationOrZero = 3.0
     threat_hold_s: lim.DurationOrZero = 1.0
+    band_pull: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.0
     root_gain_per_s: lim.GainOrZero = 0.5
 
     @model_validator(mode="after")

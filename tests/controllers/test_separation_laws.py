@@ -328,11 +328,25 @@ def test_the_layer_scheme_follows_inside_a_band_with_margins() -> None:
     assert paper.band == (r1, r2)
     assert layer.band == (env.inner, env.outer)
     assert r1 < env.inner < env.outer < r2
-    # no pull inside the band; a pull toward the leader just beyond it (eq. (4) at b)
+    # no pull in the band's inner four fifths; a pull toward the leader just beyond it (eq.
+    # (4) at b, plus the band pull's slope there)
+    assert paper.band_pull == layer.band_pull == 0.0  # an option, off by default
+    layer = FlockingParams.from_section(sc.load("line", ["flocking.band_pull=0.1"]).flocking)
+    assert layer.band_pull == 0.1
+    assert (
+        FlockingParams.from_section(
+            sc.load("line", ["flocking.band_pull=0.1", "flocking.threat_scope=siblings"]).flocking
+        ).band_pull
+        == 0.0
+    )
     off = np.array([[0.5 * (env.inner + env.outer), 0, 0], [env.outer + 1.0, 0, 0]])
     g = follow_gradient(off, *layer.band)
     np.testing.assert_array_equal(g[0], 0.0)
     np.testing.assert_allclose(g[1], [2.0 * 1.0, 0, 0])
+    pulled = follow_gradient(off, *layer.band, layer.band_pull)
+    np.testing.assert_array_equal(pulled[0], 0.0)
+    span = 0.2 * (env.outer - env.inner)
+    np.testing.assert_allclose(pulled[1], [2.0 * 1.0 + 2.0 * 0.1 * span, 0, 0])
 
 
 # ----------------------------------------------------------------- one's leader as a neighbour

@@ -137,6 +137,36 @@ def test_follow_gradient_points_along_the_offset_with_the_paper_magnitude() -> N
     np.testing.assert_allclose(g[1], [0.0, -2.0 * (R1 - 1.5), 0.0])
 
 
+def test_the_band_pull_is_the_gradient_of_a_quadratic_well_in_the_bands_outer_fifth() -> None:
+    """``pull (min(d, r2) - r_p)^2`` added to eq. (4), its slope continued linearly beyond r2,
+    differentiated numerically here: zero below r_p = r2 - 0.2 (r2 - r1), then the pull."""
+    pull, r_p = 0.1, R2 - 0.2 * (R2 - R1)
+
+    def phi(q: np.ndarray, q_L: np.ndarray) -> float:
+        d = float(np.linalg.norm(q - q_L))
+        well = pull * (min(d, R2) - r_p) ** 2 if d > r_p else 0.0
+        beyond = 2.0 * pull * (R2 - r_p) * (d - R2) if d > R2 else 0.0
+        return phi_follow(q, q_L, R1, R2) + well + beyond
+
+    rng = np.random.default_rng(4)
+    d = np.concatenate([rng.uniform(2.1, r_p - 0.1, 10), rng.uniform(r_p + 0.1, R2 - 0.1, 10)])
+    d = np.concatenate([d, [75.0, 120.0]])
+    offset = random_offsets(rng, d)
+    q_L = rng.uniform(-50, 50, 3)
+    got = follow_gradient(offset, R1, R2, pull)
+    for k, off in enumerate(offset):
+        want = numerical_gradient(lambda q: phi(q, q_L), q_L + off)
+        np.testing.assert_allclose(got[k], want, rtol=1e-6, atol=1e-6)
+    norms = np.linalg.norm(got, axis=1)
+    assert np.all(norms[:10] == 0.0) and np.all(norms[10:] > 0.0)
+    # at the band's edge the pull is 2 pull (r2 - r_p); without it, eq. (4) exactly
+    edge = follow_gradient(np.array([[R2 - 1e-9, 0.0, 0.0]]), R1, R2, pull)
+    np.testing.assert_allclose(edge[0, 0], 2.0 * pull * (R2 - r_p), rtol=1e-6)
+    np.testing.assert_array_equal(
+        follow_gradient(offset, R1, R2, 0.0), follow_gradient(offset, R1, R2)
+    )
+
+
 def test_follow_gradient_at_the_leaders_position_is_finite() -> None:
     g = follow_gradient(np.zeros((1, 3)), R1, R2)
     assert np.all(np.isfinite(g))

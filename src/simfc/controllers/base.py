@@ -50,6 +50,9 @@ class FlockingParams:
         chase_clear: with ``priority``, a threatened UAV outside its band keeps the part of
             its follow term that closes on no threat (else it drops the whole term): the layer
             scheme where the fixes tell bearings (:func:`simfc.separation.hold_when_hemmed`).
+        band_pull: the fraction of eq. (4)'s slope that pulls a follower back inside the
+            outer ``BAND_PULL_SPAN`` of its band (:func:`simfc.controllers.simfc.follow_gradient`;
+            0: none, the paper's).
     """
 
     r1: float
@@ -65,6 +68,7 @@ class FlockingParams:
     band_out: float = 0.0
     alt_gain: float = 1.0
     chase_clear: bool = False
+    band_pull: float = 0.0
 
     @property
     def band(self) -> tuple[float, float]:
@@ -98,6 +102,7 @@ class FlockingParams:
             band_in=env.inner if layer else 0.0,
             band_out=env.outer if layer else 0.0,
             chase_clear=layer and hold_when_hemmed(sensing, s),
+            band_pull=s.band_pull if layer else 0.0,
         )
 
 

@@ -61,10 +61,20 @@ def _predict_leader(obs: Observation) -> tuple[FloatArray, FloatArray]:
     return np.where(fresh, obs.leader_pos, q), np.where(fresh, v0, v)
 
 
-def follow_gradient(offset: FloatArray, r1: float, r2: float) -> FloatArray:
-    """Gradient of eq. (4) with respect to ``q_i``, given ``offset = q_i - q_L`` ``(n, 3)``."""
+BAND_PULL_SPAN = 0.2  # the band's outer fraction in which ``band_pull`` acts
+
+
+def follow_gradient(offset: FloatArray, r1: float, r2: float, pull: float = 0.0) -> FloatArray:
+    """Gradient of eq. (4) with respect to ``q_i``, given ``offset = q_i - q_L`` ``(n, 3)``.
+
+    ``pull`` > 0 adds, inside the outer ``BAND_PULL_SPAN`` of the band ``[r1, r2]``, the
+    gradient of ``pull (d - r_p)^2`` (``r_p`` where that span starts): a follower the crowd
+    holds at the band's edge is drawn back before its errors carry it out (0: eq. (4))."""
     d = norm_rows(offset)
     dphi = np.where(d < r1, -2.0 * (r1 - d), np.where(d > r2, 2.0 * (d - r2), 0.0))
+    if pull > 0.0:
+        r_p = r2 - BAND_PULL_SPAN * (r2 - r1)
+        dphi = dphi + np.where(d > r_p, 2.0 * pull * (np.minimum(d, r2) - r_p), 0.0)
     scale = np.divide(dphi, d, out=np.zeros_like(d), where=d > 0.0)
     return offset * scale[:, None]
 
@@ -252,7 +262,7 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
     (:func:`clear_of_threats`).
     """
     qL, vL = predict_leader(obs)
-    grad = follow_gradient(obs.pos - qL, *params.band)
+    grad = follow_gradient(obs.pos - qL, *params.band, params.band_pull)
     v2 = -params.k1 * grad
     v_sep = np.zeros_like(v2)
     if len(obs.pair_i):
