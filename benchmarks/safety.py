@@ -62,6 +62,9 @@ CROSSING = [
     "pingall.enabled=false",
 ]
 
+# a minute of the large swarms' flight in 6 m/s wind with gusts
+WINDY_MINUTE = ["wind.mean_mps=6", "wind.gust_sigma_mps=1.5", "scenario.duration_s=60"]
+
 # (name, base scenario, overrides)
 CASES: list[tuple[str, str, list[str]]] = [
     ("paper line [3,2]", "line", []),
@@ -100,18 +103,10 @@ CASES: list[tuple[str, str, list[str]]] = [
     ),
     ("uneven tree waypoints", "line", [*UNEVEN, "trajectory.kind=waypoints", WAYPOINTS]),
     ("size 200 circle", "circle", ["swarm.size=200"]),
-    (
-        "size 500 circle, wind 6",
-        "circle",
-        ["swarm.size=500", "wind.mean_mps=6", "wind.gust_sigma_mps=1.5", "scenario.duration_s=60"],
-    ),
-    (
-        # a whole layer manoeuvring at once when the circle turns into the wind: the busy
-        # ratio's beacon slowdown and the MSDU lifetime keep its channel out of saturation
-        "size 800 circle, wind 6",
-        "circle",
-        ["swarm.size=800", "wind.mean_mps=6", "wind.gust_sigma_mps=1.5", "scenario.duration_s=60"],
-    ),
+    ("size 500 circle, wind 6", "circle", ["swarm.size=500", *WINDY_MINUTE]),
+    # a whole layer manoeuvring at once when the circle turns into the wind: the busy ratio's
+    # beacon slowdown and the MSDU lifetime keep its channel out of saturation
+    ("size 800 circle, wind 6", "circle", ["swarm.size=800", *WINDY_MINUTE]),
     ("crossing clusters", "line", CROSSING),
     ("crossing clusters, ideal", "line", [*CROSSING, "sensing.mode=ideal"]),
     ("size 1000 line", "line", ["swarm.size=1000", "pingall.enabled=false"]),

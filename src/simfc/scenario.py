@@ -335,8 +335,9 @@ class ProtocolSection(_Model):
     again at the next ``status_repeats`` control periods (0: once, the paper's; statuses are
     never acknowledged; ``docs/model.md``, "Statuses on drift").
     Where a UAV's radio measures its channel busier than ``beacon_busy_target`` (the
-    ``channel`` backend's busy ratio), its beacon periods are stretched by ``busy / target``
-    (congestion control; 0: never; ``docs/model.md``, "Beacons under congestion").
+    ``channel`` backend's busy ratio), its beacon periods stretch by a factor that integrates
+    ``busy / target`` (:func:`simfc.protocol.congestion_step`; 0: never; ``docs/model.md``,
+    "Beacons under congestion").
     Sizes are the UDP payloads of the wire format (``docs/wire-format.md``).
     """
 

@@ -50,9 +50,9 @@ class FlockingParams:
         chase_clear: with ``priority``, a threatened UAV outside its band keeps the part of
             its follow term that closes on no threat (else it drops the whole term): the layer
             scheme where the fixes tell bearings (:func:`simfc.separation.hold_when_hemmed`).
-        band_pull: the fraction of eq. (4)'s slope that pulls a follower back inside the
-            outer ``BAND_PULL_SPAN`` of its band (:func:`simfc.controllers.simfc.follow_gradient`;
-            0: none, the paper's).
+        band_pull: the gain of a quadratic well that pulls a follower back inside the outer
+            ``BAND_PULL_SPAN`` of its band (:func:`simfc.controllers.simfc.follow_gradient`;
+            0: none, the paper's; an option, off by default).
     """
 
     r1: float
