@@ -111,16 +111,21 @@ def closing_factor(h: Hierarchy, uplink_channel: IntArray, neighbors: str, scope
     return np.maximum(depth + deepest[uplink_channel], 1)
 
 
+VERTICAL_MARGIN = 0.2  # of r1, kept between two adjacent layers' largest offsets
+
+
 def vertical_room(section: FlockingSection, altitudes: NDArray[np.float64]) -> float:
     """The largest vertical offset (m) a UAV may take to resolve a threat (layer scheme):
     ``1.5 r1``, less where two adjacent layers' offsets toward each other would leave them
-    closer than r1; 0 for the paper's scheme (horizontal commands only)."""
+    closer than ``r1`` plus ``VERTICAL_MARGIN`` r1 (the altitude hold overshoots an offset by a
+    few centimetres, and UAVs of two layers do not hear each other); 0 for the paper's scheme
+    (horizontal commands only)."""
     if section.threat_scope != "layer":
         return 0.0
     room = 1.5 * section.r1_m
     if len(altitudes) > 1:
         gap = float(np.min(np.abs(np.diff(altitudes))))
-        room = min(room, max(0.0, 0.5 * (gap - section.r1_m)))
+        room = min(room, max(0.0, 0.5 * (gap - (1.0 + VERTICAL_MARGIN) * section.r1_m)))
     return room
 
 

@@ -476,3 +476,20 @@ def test_a_lagging_rss_range_does_not_hide_a_closing_pair(
             np.ones(len(kn.key), dtype=bool), 30.0, range_threat=True, horizon_s=3.0,
         )  # fmt: skip
         assert float(np.linalg.norm(obs.pair_offset[0])) == pytest.approx(20.0, abs=0.01)
+
+
+def test_two_layers_offsets_toward_each_other_stay_clear_of_r1_with_a_margin() -> None:
+    """``1.5 r1``, or half the layer gap less r1 and a fifth of r1: two UAVs of adjacent layers
+    at their largest offsets toward each other stay ``1.2 r1`` apart (a 300-UAV circle with r1
+    = 5 m and 10 m layers had a pair at 4.98 m when the room was ``(gap - r1) / 2``: the
+    altitude hold overshoots by centimetres)."""
+    from simfc.separation import vertical_room
+
+    layers = np.array([100.0, 90.0, 80.0])
+    for r1, want in ((2.0, 3.0), (5.0, 2.0), (10.0, 0.0)):
+        f = sc.FlockingSection(r1_m=r1, r2_m=100.0)
+        room = vertical_room(f, layers)
+        assert room == pytest.approx(want)
+        assert 10.0 - 2 * room >= 1.2 * r1 - 1e-9 or room == 0.0
+    assert vertical_room(sc.FlockingSection(r1_m=5.0, r2_m=100.0), np.array([100.0])) == 7.5
+    assert vertical_room(sc.FlockingSection(threat_scope="siblings"), layers) == 0.0
