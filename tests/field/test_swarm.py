@@ -97,7 +97,8 @@ def test_swarm_up_prototype(tmp_path: Path, autopilot: str) -> None:
     # at its layer's altitude, but for the vertical resolution of a threat, which takes it at
     # most dz_max off its layer (the layer scheme: the root gives way vertically too)
     dz = np.abs(root[:, 2] - 20.0)
-    assert world.params.dz_max == pytest.approx(1.5)  # min(1.5 r1, (gap - r1) / 2)
+    # min(1.5 r1, (gap - 1.2 r1) / 2): r1 = 2 m, the prototype's layers 5 m apart
+    assert world.params.dz_max == pytest.approx(min(1.5 * 2.0, (5.0 - 1.2 * 2.0) / 2))
     assert np.all(dz < world.params.dz_max + 0.3) and np.median(dz) < 0.1
     # every follower stayed within [r1, r2] of its leader after convergence
     r1, r2 = sc.flocking.r1_m, sc.flocking.r2_m
