@@ -252,6 +252,25 @@ def test_same_seed_same_metrics_in_process(make_scenario) -> None:
     assert metrics_json(c.metrics) != metrics_json(a.metrics)
 
 
+def test_runs_in_threads_of_one_process_give_their_serial_numbers() -> None:
+    """Two runs stepped at once in two threads (a Dask worker with several threads) give the
+    numbers each gives alone: no state of one run leaks into the other's."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    cases = [
+        sc.load("line", ["scenario.duration_s=20", "scenario.seed=3"]),
+        sc.load("circle", ["scenario.duration_s=20", "swarm.size=30", "scenario.seed=4"]),
+    ]
+    alone = [simulate(c) for c in cases]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        together = list(pool.map(simulate, cases * 2))
+    for k, res in enumerate(together):
+        ref = alone[k % 2]
+        assert metrics_json(res.metrics) == metrics_json(ref.metrics)
+        np.testing.assert_array_equal(res.trajectory["x"], ref.trajectory["x"])
+    assert metrics_json(alone[0].metrics) != metrics_json(alone[1].metrics)
+
+
 @pytest.mark.slow  # five runs, three of them in fresh interpreters
 def test_same_seed_byte_identical_metrics_across_processes(tmp_path: Path, simfc_cli: Any) -> None:
     # the line scenario with every default (wind, sensing, network), cut to 30 s to stay fast

@@ -41,7 +41,14 @@ from simfc.pingall import PingAll
 from simfc.rng import DrawAhead, stream
 from simfc.scenario import Scenario
 from simfc.swarm import Hierarchy, SwarmState, layer_altitudes
-from simfc.vec import unique_ints
+from simfc.vec import (
+    argsort_ids,
+    is_member,
+    lexsort_ids_time,
+    put_rows,
+    take_rows,
+    unique_ints,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -129,6 +136,8 @@ class Comms(FaultsMixin):
             [stream(s.scenario.seed, "overhear") for s in scenarios], "normal"
         )
         self._ap_buf: FloatArray | None = None
+        # the followers, their leaders and the links' bands of the AP beacons (_ap_beacons)
+        self._ap_links: tuple[BoolArray, IntArray, IntArray, IntArray] | None = None
         self._delivered: Deliveries | None = None  # the period's deliveries (overhearing)
         self._ap_k = 0
         self.gnss = sensing.Gnss.concat(
@@ -278,8 +287,8 @@ class Comms(FaultsMixin):
         st = np.flatnonzero(np.isin(kind, knowledge.STATE_KINDS))
         if len(st):
             ids = dl.msg_id[st]
-            pos[st] = self.store.lookup(ids, "pos")
-            vel[st] = self.store.lookup(ids, "vel")
+            put_rows(pos, st, self.store.lookup(ids, "pos"))
+            put_rows(vel, st, self.store.lookup(ids, "vel"))
             omega[st] = self.store.lookup(ids, "omega")
         return knowledge.Inbox(
             dst=dl.dst,
@@ -364,17 +373,23 @@ class Comms(FaultsMixin):
         shadowing from each run's own stream, kept above the receiver's sensitivity, after
         the faults (radios off, link loss, RSS bias) like any reception."""
         per = max(1, round(self.sc.timing.T0_s / AP_BEACON_S))
-        f = np.flatnonzero(self.has_leader)
-        lead = self.h.parent[f]
-        if self.faults is not None:
-            on = ~self.faults.radio_off[lead]
-            f, lead = f[on], lead[on]
+        links = self._ap_links
+        if links is not None and links[0] is self.has_leader and self.faults is None:
+            f, lead, band = links[1], links[2], links[3]
+        else:
+            f = np.flatnonzero(self.has_leader)
+            lead = self.h.parent[f]
+            if self.faults is not None:
+                on = ~self.faults.radio_off[lead]
+                f, lead = f[on], lead[on]
+            band = self.topo.link_band(lead, f)
+            # the links change only with who follows whom (without faults)
+            self._ap_links = None if self.faults is not None else (self.has_leader, f, lead, band)
         if len(f) == 0:
             return Deliveries()
-        band = self.topo.link_band(lead, f)
         dst, src = np.tile(f, per), np.tile(lead, per)
         t_arr = np.repeat(t - AP_BEACON_S * np.arange(per - 1, -1, -1), len(f))
-        noise = self._ap_noise(per)[:, f].reshape(-1)
+        noise = np.take(self._ap_noise(per), f, axis=1).reshape(-1)
         return self._take_link_rss(state, dst, src, t_arr, np.tile(band, per), noise, t)
 
     def _take_link_rss(
@@ -395,7 +410,8 @@ class Comms(FaultsMixin):
         ``msg_id`` its sample's row."""
         rss_s, ch = self.sc.sensing.rss, self.sc.network.channel
         A = np.where(band == BAND_2G4, rss_s.A_2g4_dbm, rss_s.A_5g_dbm)
-        mean = rss_dbm(np.linalg.norm(state.pos[dst] - state.pos[src], axis=1), A, rss_s.q)
+        gap = take_rows(state.pos, dst) - take_rows(state.pos, src)
+        mean = rss_dbm(np.linalg.norm(gap, axis=1), A, rss_s.q)
         rss = mean + rss_s.shadowing_sigma_db * noise
         rows = np.flatnonzero(rss >= ch.noise_floor_dbm + ch.sinr_50_db)
         dl = Deliveries(rows, dst[rows], t_arr[rows], src[rows], rss[rows])
@@ -421,12 +437,12 @@ class Comms(FaultsMixin):
         topo, n = self.topo, self.h.n
         chan = topo.link_channel(dl.hop_src, dl.dst)
         # one frame per (message, last-hop sender, channel); its own receivers do not overhear
-        _, first = np.unique(np.stack([dl.msg_id, dl.hop_src, chan]), axis=1, return_index=True)
+        first = _first_rows(dl.msg_id, dl.hop_src, chan, n)
         f_msg, f_src, f_chan = dl.msg_id[first], dl.hop_src[first], chan[first]
         f_t = dl.t_arrive[first]
         a = np.concatenate([pi, pj])
         b = np.concatenate([pj, pi])
-        order = np.argsort(a, kind="stable")
+        order = argsort_ids(a)
         a, b = a[order], b[order]
         lo, hi = np.searchsorted(a, f_src, "left"), np.searchsorted(a, f_src, "right")
         cnt = hi - lo
@@ -437,15 +453,19 @@ class Comms(FaultsMixin):
         j = b[np.arange(len(fi)) + starts]
         c = f_chan[fi]
         keep = (topo.uplink_channel[j] == c) | (topo.ap_channel[j] == c)
-        keep &= ~np.isin(f_msg[fi] * n + j, dl.msg_id * n + dl.dst)
         if self.faults is not None:
             keep &= ~self.faults.radio_off[j]
+        # (of those on the channel, the frame's own receivers)
+        on = np.flatnonzero(keep)
+        keep[on[is_member(f_msg[fi[on]] * n + j[on], dl.msg_id * n + dl.dst)]] = False
         if not np.any(keep):
             return
         fi, j, c = fi[keep], j[keep], c[keep]
         src, t_arr = f_src[fi], f_t[fi]
         run = self.layout.run[j]
-        order = np.lexsort((t_arr, src - self.off[run], j - self.off[run], run))
+        # by run, local receiver, local sender, time: the local indices within a run keep the
+        # global ones' order, so (receiver, sender) as one key sorts the same
+        order = lexsort_ids_time(t_arr, j * n + src)
         j, c, src, t_arr, run = j[order], c[order], src[order], t_arr[order], run[order]
         band = np.where(c == topo.backbone_channel, BAND_2G4, BAND_5G)
         noise = self.rng_overhear.take(np.bincount(run, minlength=self.R))
@@ -568,9 +588,9 @@ class Comms(FaultsMixin):
             if self.jitter_s > 0:
                 wait = wait + self._departure_jitter(tx.src)
             tx = replace(tx, t_sent=tx.t_sent + wait)
+        rx_kind = tx.kind.take(tx.rx_msg)
         for k in unique_ints(tx.kind).tolist():
-            rows = tx.kind[tx.rx_msg] == k
-            self._count(self.offered, k, tx.rx_dst[rows])
+            self._count(self.offered, k, tx.rx_dst[rx_kind == k])
         self.pending = self._network(t, state.pos, tx)
 
     def _departure_jitter(self, src: IntArray) -> FloatArray:
@@ -673,6 +693,22 @@ class Comms(FaultsMixin):
         if not self._closed:
             self._closed = True
             self.net.close()
+
+
+def _first_rows(msg_id: IntArray, hop_src: IntArray, chan: IntArray, n: int) -> IntArray:
+    """The first row of each distinct ``(msg_id, hop_src, chan)``, in the order of the
+    triples: ``np.unique`` of the stacked columns along ``axis=1`` with ``return_index``,
+    computed on one integer key that sorts as the triples do (when it fits in 63 bits)."""
+    if len(msg_id) == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo_c, hi_c = int(chan.min()), int(chan.max())
+    lo_m, hi_m = int(msg_id.min()), int(msg_id.max())
+    if lo_c < 0 or lo_m < 0 or (hi_m + 1) * n * (hi_c + 1) >= 2**62:
+        _, first = np.unique(np.stack([msg_id, hop_src, chan]), axis=1, return_index=True)
+        return first
+    key = (msg_id * n + hop_src) * (hi_c + 1) + chan
+    _, first = np.unique(key, return_index=True)
+    return first
 
 
 def _drop_self(tx: Transmissions) -> Transmissions:

@@ -19,7 +19,8 @@ only its own row. The functions hold no state: the caller keeps the
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,6 +34,7 @@ from simfc.network.topology import RadioTopology
 from simfc.scenario import Scenario
 from simfc.sensing import Knowledge
 from simfc.swarm import Hierarchy, SwarmState
+from simfc.vec import take_rows
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -67,6 +69,8 @@ class Rules:
     radius: float
     neighbor_timeout_s: FloatArray
     params: FlockingParams
+    # what :func:`table_pairs` derived from one table's keys (not copied by ``replace``)
+    _pairs: list[Any] = field(default_factory=list, init=False, repr=False, compare=False)
 
     @classmethod
     def build(
@@ -158,17 +162,18 @@ class Inbox:
         return len(self.dst)
 
     def take(self, rows: IntArray | BoolArray) -> Inbox:
+        idx: IntArray = np.flatnonzero(rows) if rows.dtype == np.bool_ else rows.astype(np.intp)
         return Inbox(
-            dst=self.dst[rows],
-            src=self.src[rows],
-            hop_src=self.hop_src[rows],
-            kind=self.kind[rows],
-            t_arrive=self.t_arrive[rows],
-            t_sent=self.t_sent[rows],
-            rss_dbm=self.rss_dbm[rows],
-            pos=self.pos[rows],
-            vel=self.vel[rows],
-            omega=self.omega[rows],
+            dst=self.dst.take(idx),
+            src=self.src.take(idx),
+            hop_src=self.hop_src.take(idx),
+            kind=self.kind.take(idx),
+            t_arrive=self.t_arrive.take(idx),
+            t_sent=self.t_sent.take(idx),
+            rss_dbm=self.rss_dbm.take(idx),
+            pos=take_rows(self.pos, idx),
+            vel=take_rows(self.vel, idx),
+            omega=self.omega.take(idx),
         )
 
 
@@ -226,17 +231,34 @@ def take_in(
         )
     # the layer scheme also keeps clear of one's leader: its statuses are neighbour reports too
     nb = ~f | rules.layer_scheme
-    if np.any(nb):
+    if bool(np.all(nb)):
+        kn = sensing.update_neighbors(kn, dst, src, got.pos, got.vel, got.t_sent, band)
+    elif np.any(nb):
         kn = sensing.update_neighbors(
             kn, dst[nb], src[nb], got.pos[nb], got.vel[nb], got.t_sent[nb], band[nb]
         )
     return kn, bool(np.any(f))
 
 
+def table_pairs(rules: Rules, kn: Knowledge) -> tuple[IntArray, IntArray, BoolArray, FloatArray]:
+    """The pair ``(i, j)`` of every row of the neighbour table, whether the controller may
+    treat it as a neighbour (:meth:`Rules.neighbor_ok`) and its neighbour timeout. They
+    change only with the table's keys (a new pair heard, stale ones forgotten; a table's
+    ``key`` array is never written in place) or the rules (a change of leader): kept from
+    one period to the next until either is another object."""
+    got = rules._pairs
+    if got and got[0] is kn.key:
+        return got[1], got[2], got[3], got[4]
+    ki, kj = kn.key // kn.n, kn.key % kn.n
+    ok, timeout = rules.neighbor_ok(ki, kj), rules.neighbor_timeout_s[ki]
+    got[:] = [kn.key, ki, kj, ok, timeout]
+    return ki, kj, ok, timeout
+
+
 def forget(rules: Rules, kn: Knowledge, t: float) -> Knowledge:
     """Once a second: drop neighbours not heard from for twice the neighbour timeout."""
     if len(kn.key) and t % 1.0 < rules.scenario.timing.T0_s:
-        return kn.forget(t, 2.0 * rules.neighbor_timeout_s[kn.key // kn.n])
+        return kn.forget(t, 2.0 * table_pairs(rules, kn)[3])
     return kn
 
 
@@ -251,8 +273,8 @@ def observe(
     """
     kn = forget(rules, kn, t)
     fl = rules.scenario.flocking
-    ki, kj = kn.key // kn.n, kn.key % kn.n
-    obs, j = sensing.realistic_observation(
+    ki, kj, ok, timeout = table_pairs(rules, kn)
+    obs, j, rows = sensing.observation_rows(
         kn,
         rules.scenario.sensing,
         rules.params.threat,
@@ -261,15 +283,16 @@ def observe(
         own_est,
         own_vel,
         rules.has_leader,
-        rules.neighbor_ok(ki, kj),
-        rules.neighbor_timeout_s[ki],
+        ok,
+        timeout,
         rules.radius,
         range_threat=rules.layer_scheme,
         horizon_s=rules.params.horizon_s,
         leader=rules.leader,
+        key_ij=(ki, kj),
     )
     if rules.layer_scheme:
-        kn, obs = sensing.hold_threats(kn, obs, j, t, fl.threat_hold_s)
+        kn, obs = sensing.hold_threats(kn, obs, j, t, fl.threat_hold_s, rows)
     return kn, obs, j
 
 
@@ -330,4 +353,5 @@ def ideal_observe(
 
 def threat_pairs(obs: Observation, j: IntArray) -> tuple[IntArray, IntArray]:
     """Each UAV's threat set as pairs ``(i, j)``: where its location messages go."""
-    return obs.pair_i[obs.pair_threat], j[obs.pair_threat]
+    rows = np.flatnonzero(obs.pair_threat)
+    return obs.pair_i.take(rows), j.take(rows)

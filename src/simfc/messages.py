@@ -38,11 +38,15 @@ class MessageStore:
     _first: list[int] = field(default_factory=list)
     _t: list[float] = field(default_factory=list)
     _cols: list[dict[str, NDArray[np.generic]]] = field(default_factory=list)
+    _plan: tuple[IntArray, list[tuple[int, IntArray]], NDArray[np.intp] | None] | None = field(
+        default=None, repr=False, compare=False
+    )
 
     def add(self, t: float, **cols: NDArray[np.generic]) -> IntArray:
         """Store ``m`` messages sent at ``t`` (columns of equal length); returns their ids."""
         m = len(next(iter(cols.values())))
         ids = np.arange(self.next_id, self.next_id + m, dtype=np.int64)
+        self._plan = None  # the chunks move
         if m:
             self._first.append(self.next_id)
             self._t.append(t)
@@ -58,16 +62,46 @@ class MessageStore:
         """Column ``name`` of messages ``ids`` (all must still be stored)."""
         if not self._cols:
             raise KeyError("no messages stored")
+        sample = self._cols[0][name]
+        chunks, back = self._chunks_of(ids)
+        parts = [
+            np.take(self._cols[c][name], local, axis=0).astype(sample.dtype, copy=False)
+            for c, local in chunks
+        ]
+        if not parts:
+            return np.empty((0, *sample.shape[1:]), dtype=sample.dtype)
+        if back is None:
+            return parts[0]
+        return np.take(np.concatenate(parts), back, axis=0)
+
+    def _chunks_of(
+        self, ids: IntArray
+    ) -> tuple[list[tuple[int, IntArray]], NDArray[np.intp] | None]:
+        """Where messages ``ids`` are stored: per chunk (one :meth:`add` each) its index and
+        the rows in it, the ids grouped by chunk in id order; and the permutation that puts
+        the grouped rows back in the order of ``ids`` (None: one chunk, already so). Kept for
+        the last ``ids`` array until the next :meth:`add`: a period's deliveries look up
+        several columns of the same messages."""
+        if self._plan is not None and self._plan[0] is ids:
+            return self._plan[1], self._plan[2]
         starts = np.asarray(self._first)
         chunk = np.searchsorted(starts, ids, side="right") - 1
         if np.any(chunk < 0):
             raise KeyError("message id older than the store's horizon")
-        sample = self._cols[0][name]
-        out = np.empty((len(ids), *sample.shape[1:]), dtype=sample.dtype)
-        for c in unique_ints(chunk):
-            sel = chunk == c
-            out[sel] = self._cols[c][name][ids[sel] - starts[c]]
-        return out
+        found = unique_ints(chunk).tolist()
+        back: NDArray[np.intp] | None = None
+        if len(found) == 1:
+            c = found[0]
+            chunks = [(c, ids - starts[c])]
+        else:
+            order = np.argsort(chunk, kind="stable")
+            grouped, cs = ids[order], chunk[order]
+            cut = np.searchsorted(cs, [*found, len(starts)])
+            chunks = [(c, grouped[cut[q] : cut[q + 1]] - starts[c]) for q, c in enumerate(found)]
+            back = np.empty(len(ids), dtype=np.intp)
+            back[order] = np.arange(len(ids))
+        self._plan = (ids, chunks, back)
+        return chunks, back
 
 
 def group_by_channel(
@@ -83,7 +117,11 @@ def group_by_channel(
         return z, z, z
     chan = topo.link_channel(sender, receiver)
     key = sender * 100_000 + chan
-    uniq, rx_row = np.unique(key, return_inverse=True)
+    if bool(np.all(key[1:] >= key[:-1])):  # in order already: np.unique without a sort
+        first = np.r_[True, key[1:] != key[:-1]]
+        uniq, rx_row = key[first], np.cumsum(first) - 1
+    else:
+        uniq, rx_row = np.unique(key, return_inverse=True)
     return (uniq // 100_000).astype(np.int64), rx_row.astype(np.int64), receiver
 
 

@@ -176,7 +176,10 @@ def _with_lonely(
     """Broadcast pairs of the firing senders; a sender nobody hears still puts its frame on
     the air (a pair to itself)."""
     sel = fire[ci]
-    lonely = np.setdiff1d(senders, ci[sel])
+    heard = np.zeros(len(fire), dtype=bool)  # (np.setdiff1d by a mask over the UAVs)
+    heard[ci[sel]] = True
+    s = unique_ints(senders)
+    lonely = s[~heard[s]]
     return np.concatenate([ci[sel], lonely]), np.concatenate([cj[sel], lonely])
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from simfc.vec import dot_rows, norm_rows
+from simfc.vec import compress_rows, dot_rows, norm_rows, take_rows
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -87,7 +87,7 @@ class NeighborList:
 
 def pair_offsets(pos: FloatArray, i: IntArray, j: IntArray) -> tuple[FloatArray, FloatArray]:
     """Offsets ``q_i - q_j`` ``(p, 3)`` and distances ``(p,)`` of the pairs ``(i, j)``."""
-    off = pos[i] - pos[j]
+    off = take_rows(pos, i) - take_rows(pos, j)
     return off, norm_rows(off)
 
 
@@ -95,7 +95,7 @@ def directed(
     i: IntArray, j: IntArray, off: FloatArray, keep: NDArray[np.bool_]
 ) -> tuple[IntArray, IntArray, FloatArray]:
     """The kept undirected pairs in both directions: ``(i, j, q_i - q_j)`` then ``(j, i, ...)``."""
-    a, b, o = i[keep], j[keep], off[keep]
+    a, b, o = i[keep], j[keep], compress_rows(keep, off)
     return np.concatenate([a, b]), np.concatenate([b, a]), np.concatenate([o, -o])
 
 

@@ -149,20 +149,25 @@ def state_changed(
     )
 
 
-def status_drift(st: ProtocolState, t: float, pos: FloatArray) -> FloatArray:
+def status_drift(
+    st: ProtocolState, t: float, pos: FloatArray, rows: IntArray | None = None
+) -> FloatArray:
     """How far each UAV is at ``t`` (``pos``, ``(n, 3)``, its own estimate) from where eq. (9)
     puts it from its last status: the error of its followers' prediction, as far as the UAV
-    itself can tell (m, ``(n,)``; NaN before its first status)."""
-    v0 = st.ref_vel
-    tau = t - st.ref_t
+    itself can tell (m, ``(n,)``; NaN before its first status). With ``rows``, for those
+    rows alone (``(len(rows),)``; each row's number is the same)."""
+    v0, tau, p0, w = st.ref_vel, t - st.ref_t, st.ref_pos, st.ref_omega
+    if rows is not None:
+        v0, tau, p0, w = v0[rows], tau[rows], p0[rows], w[rows]
+        pos = pos[rows]
     xy, _ = arc(
-        st.ref_pos[:, :2],
+        p0[:, :2],
         np.hypot(v0[:, 0], v0[:, 1]),
         np.arctan2(v0[:, 1], v0[:, 0]),
-        st.ref_omega,
+        w,
         tau,
     )
-    dz = pos[:, 2] - (st.ref_pos[:, 2] + v0[:, 2] * tau)
+    dz = pos[:, 2] - (p0[:, 2] + v0[:, 2] * tau)
     return np.sqrt((pos[:, 0] - xy[:, 0]) ** 2 + (pos[:, 1] - xy[:, 1]) ** 2 + dz**2)
 
 
@@ -191,11 +196,13 @@ def leader_step(
     """
     changed = state_changed(protocol, speed, omega, st)
     drifted = np.zeros(len(speed), dtype=bool)
-    if pos is not None and protocol.status_drift_m > 0.0:
-        with np.errstate(invalid="ignore"):
-            drifted = status_drift(st, t, pos) > protocol.status_drift_m
-        changed = changed | drifted
     leader = np.isfinite(st.status_due)
+    if pos is not None and protocol.status_drift_m > 0.0:
+        # only a leader's drift counts (below, every use of it is with ``leader``)
+        rows = np.flatnonzero(leader)
+        with np.errstate(invalid="ignore"):
+            drifted[rows] = status_drift(st, t, pos, rows) > protocol.status_drift_m
+        changed = changed | drifted
     due = leader & (t + EPS >= st.status_due)
     on_long = st.status_period >= timing.T22_s - EPS
     # a change while on T22, or a drift on either period: send at once

@@ -37,7 +37,14 @@ from simfc.rng import NormalBlocks
 from simfc.scenario import GnssSection, RssSection, SensingSection
 from simfc.separation import closest_approach
 from simfc.swarm import SwarmState
-from simfc.vec import dot_rows, norm_rows
+from simfc.vec import (
+    compress_rows,
+    dot_rows,
+    lexsort_ids_time,
+    norm_rows,
+    put_rows,
+    take_rows,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -216,6 +223,45 @@ def rss_range_m(rss: RssSection, erss: FloatArray, band: IntArray) -> FloatArray
 # --------------------------------------------------------------------------- knowledge
 
 
+SLICED_INSERTS = 96  # up to this many new rows, a table grows by slice copies, not a gather
+
+
+def _first_of_each(keys: IntArray) -> tuple[IntArray, IntArray]:
+    """``np.unique(keys, return_index=True)``: the sorted distinct keys and the index of each
+    one's first occurrence; without a sort when ``keys`` is sorted already (the updates sort
+    their samples before they look up the table)."""
+    if len(keys) < 2 or bool(np.all(keys[1:] >= keys[:-1])):
+        first = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+        return keys[first], first
+    new, first = np.unique(keys, return_index=True)
+    return new, first
+
+
+def _insert_rows(a: Any, at: IntArray, fill: Any) -> Any:
+    """``a`` with a row ``fill`` (one value, or one row per insertion) inserted before each
+    row ``at`` (sorted; rows ``at[q]`` and ``at[q + 1]`` may be equal): ``np.insert`` along
+    the first axis. Few insertions are block copies between them; many, one gather of the
+    old rows into place (``np.take``, whole rows at once)."""
+    m, L = len(at), len(a)
+    dest = at + np.arange(m)
+    if m <= SLICED_INSERTS:
+        out = np.empty((L + m, *a.shape[1:]), dtype=a.dtype)
+        bounds = [0, *at.tolist(), L]
+        for q in range(m + 1):
+            lo, hi = bounds[q], bounds[q + 1]
+            if hi > lo:
+                out[lo + q : hi + q] = a[lo:hi]
+    else:
+        # each place's old row: its place less the insertions up to it (the new rows' places
+        # take any row, then their fill)
+        mark = np.zeros(L + m, dtype=np.intp)
+        mark[dest] = 1
+        src = np.maximum(np.arange(L + m) - np.cumsum(mark), 0)
+        out = np.take(a, src, axis=0) if L else np.empty((m, *a.shape[1:]), dtype=a.dtype)
+    out[dest] = fill
+    return out
+
+
 @dataclass(frozen=True)
 class Knowledge:
     """What every UAV knows besides its own state.
@@ -266,7 +312,7 @@ class Knowledge:
         rows = np.searchsorted(self.key, keys)
         if len(self.key) == 0:
             return rows, np.zeros(len(keys), dtype=bool)
-        found = self.key[np.minimum(rows, len(self.key) - 1)] == keys
+        found = self.key.take(np.minimum(rows, len(self.key) - 1)) == keys
         return rows, found
 
     def with_keys(self, keys: IntArray, band: IntArray) -> tuple[Knowledge, IntArray]:
@@ -274,48 +320,50 @@ class Knowledge:
         rows, found = self.rows_of(keys)
         if bool(np.all(found)):
             return self, rows
-        new, first = np.unique(keys[~found], return_index=True)
-        new_band = band[~found][first]
-        allk = np.concatenate([self.key, new])
-        order = np.argsort(allk, kind="stable")
+        miss = np.flatnonzero(~found)
+        new, first = _first_of_each(keys[miss])
+        new_band = band[miss[first]]
+        # the table's keys and the new ones are sorted and distinct: each new key goes in after
+        # the old keys below it (its search row) and the new keys below it
+        at = rows[miss[first]]
         m = len(new)
 
         def grow(a: Any, fill: float) -> Any:
-            pad = np.full((m, *a.shape[1:]), fill, dtype=a.dtype)
-            return np.concatenate([a, pad])[order]
+            return _insert_rows(a, at, fill)
 
         kn = replace(
             self,
-            key=allk[order],
+            key=_insert_rows(self.key, at, new),
             nb_pos=grow(self.nb_pos, 0.0),
             nb_vel=grow(self.nb_vel, 0.0),
             nb_stamp=grow(self.nb_stamp, np.nan),
             erss=grow(self.erss, np.nan),
             rss_stamp=grow(self.rss_stamp, np.nan),
-            band=np.concatenate([self.band, new_band])[order],
+            band=_insert_rows(self.band, at, new_band),
             threat_stamp=None if self.threat_stamp is None else grow(self.threat_stamp, np.nan),
         )
-        return kn, np.searchsorted(kn.key, keys)
+        # a key's row moves down by the new keys below it
+        shift = np.searchsorted(new, keys) if m > 1 else (keys > new[0]).astype(np.int64)
+        return kn, rows + shift
 
     def forget(self, t: float, horizon_s: float | FloatArray) -> Knowledge:
         """Drop neighbours heard from (by message or RSS) longer ago than ``horizon_s`` (one
         value, or one per table row)."""
-        seen = np.fmax(
-            np.nan_to_num(self.nb_stamp, nan=-np.inf), np.nan_to_num(self.rss_stamp, nan=-np.inf)
-        )
-        keep = seen >= t - horizon_s
+        seen = np.fmax(self.nb_stamp, self.rss_stamp)  # the one heard (NaN: neither)
+        keep = seen >= t - horizon_s  # (NaN compares False)
         if bool(np.all(keep)):
             return self
+        rows = np.flatnonzero(keep)
         return replace(
             self,
-            key=self.key[keep],
-            nb_pos=self.nb_pos[keep],
-            nb_vel=self.nb_vel[keep],
-            nb_stamp=self.nb_stamp[keep],
-            erss=self.erss[keep],
-            rss_stamp=self.rss_stamp[keep],
-            band=self.band[keep],
-            threat_stamp=None if self.threat_stamp is None else self.threat_stamp[keep],
+            key=self.key.take(rows),
+            nb_pos=take_rows(self.nb_pos, rows),
+            nb_vel=take_rows(self.nb_vel, rows),
+            nb_stamp=self.nb_stamp.take(rows),
+            erss=self.erss.take(rows),
+            rss_stamp=self.rss_stamp.take(rows),
+            band=self.band.take(rows),
+            threat_stamp=None if self.threat_stamp is None else self.threat_stamp.take(rows),
         )
 
     def threatened(self, keys: IntArray, t: float) -> Knowledge:
@@ -329,18 +377,31 @@ class Knowledge:
 
 
 def hold_threats(
-    kn: Knowledge, obs: Observation, j: IntArray, t: float, hold_s: float
+    kn: Knowledge,
+    obs: Observation,
+    j: IntArray,
+    t: float,
+    hold_s: float,
+    rows: IntArray | None = None,
 ) -> tuple[Knowledge, Observation]:
     """Threats held for ``hold_s`` after they last were one (the layer scheme), as a
     collision-avoidance advisory lasts until the pair is clear: a noisy range must not switch
     a resolution on and off. The pairs that are threats now are stamped in the knowledge;
-    pairs stamped within ``hold_s`` are threats too."""
+    pairs stamped within ``hold_s`` are threats too. ``rows``: the table row of each pair
+    when the caller has them (:func:`observation_rows`); None: looked up."""
     if hold_s <= 0.0 or kn.threat_stamp is None or len(obs.pair_i) == 0:
         return kn, obs
-    keys = obs.pair_i * kn.n + j
-    kn = kn.threatened(keys[obs.pair_threat], t)
+    if rows is None:
+        rows, found = kn.rows_of(obs.pair_i * kn.n + j)
+    else:
+        found = np.ones(len(rows), dtype=bool)
+    # (:meth:`Knowledge.threatened` on the same rows)
+    mark = rows[found & obs.pair_threat]
+    if len(mark):
+        threat_stamp = kn.threat_stamp.copy()
+        threat_stamp[mark] = t
+        kn = replace(kn, threat_stamp=threat_stamp)
     assert kn.threat_stamp is not None
-    rows, found = kn.rows_of(keys)
     stamp = np.where(found, kn.threat_stamp[np.minimum(rows, len(kn.key) - 1)], np.nan)
     held = t - stamp <= hold_s  # NaN (never) compares False
     if not np.any(held & ~obs.pair_threat):
@@ -359,6 +420,17 @@ def initial_leader_knowledge(kn: Knowledge, state: SwarmState, leader: IntArray)
     )
 
 
+def _in_key_time_order(keys: IntArray, t: FloatArray) -> bool:
+    """Are the samples already in ``np.lexsort((t, keys))`` order (by key, then time)? The
+    AP beacons and the overheard frames come so: their sort is then skipped."""
+    if len(keys) < 2:
+        return True
+    dk = keys[1:] - keys[:-1]
+    if bool(np.any(dk < 0)) or bool(np.any(np.isnan(t))):
+        return False
+    return not bool(np.any((dk == 0) & (t[1:] < t[:-1])))
+
+
 def update_rss(
     kn: Knowledge,
     dst: IntArray,
@@ -372,10 +444,15 @@ def update_rss(
     if len(dst) == 0:
         return kn
     keys = dst * kn.n + hop_src
-    order = np.lexsort((t, keys))
-    keys, rss, t, band = keys[order], rss[order], t[order], band[order]
+    if not _in_key_time_order(keys, t):
+        order = lexsort_ids_time(t, keys)
+        keys, rss, t, band = keys[order], rss[order], t[order], band[order]
     kn, rows = kn.with_keys(keys, band)
     erss, stamp = kn.erss.copy(), kn.rss_stamp.copy()
+    if bool(np.all(keys[1:] != keys[:-1])):  # one sample per pair: one pass
+        erss[rows] = ewma(erss.take(rows), rss, weight)
+        stamp[rows] = t
+        return replace(kn, erss=erss, rss_stamp=stamp)
     # samples of one pair in one step are applied in time order, one rank at a time
     start = np.r_[0, np.flatnonzero(np.diff(keys)) + 1]
     rank = np.arange(len(keys)) - np.repeat(start, np.diff(np.r_[start, len(keys)]))
@@ -400,15 +477,22 @@ def update_neighbors(
     if len(dst) == 0:
         return kn
     keys = dst * kn.n + src
-    order = np.lexsort((stamp, keys))
-    keys, pos, vel, stamp, band = keys[order], pos[order], vel[order], stamp[order], band[order]
-    last = np.r_[np.flatnonzero(np.diff(keys)), len(keys) - 1]
-    keys, pos, vel, stamp, band = keys[last], pos[last], vel[last], stamp[last], band[last]
+    if not _in_key_time_order(keys, stamp):
+        order = lexsort_ids_time(stamp, keys)
+        keys, stamp, band = keys[order], stamp[order], band[order]
+        pos, vel = take_rows(pos, order), take_rows(vel, order)
+    if not bool(np.all(keys[1:] != keys[:-1])):  # the newest report of each pair
+        last = np.r_[np.flatnonzero(np.diff(keys)), len(keys) - 1]
+        keys, stamp, band = keys[last], stamp[last], band[last]
+        pos, vel = take_rows(pos, last), take_rows(vel, last)
     kn, rows = kn.with_keys(keys, band)
     newer = ~(kn.nb_stamp[rows] >= stamp)  # NaN (never) counts as older
-    rows, pos, vel, stamp = rows[newer], pos[newer], vel[newer], stamp[newer]
+    rows, stamp = rows[newer], stamp[newer]
+    pos, vel = compress_rows(newer, pos), compress_rows(newer, vel)
     nb_pos, nb_vel, nb_stamp = kn.nb_pos.copy(), kn.nb_vel.copy(), kn.nb_stamp.copy()
-    nb_pos[rows], nb_vel[rows], nb_stamp[rows] = pos, vel, stamp
+    put_rows(nb_pos, rows, pos)
+    put_rows(nb_vel, rows, vel)
+    nb_stamp[rows] = stamp
     return replace(kn, nb_pos=nb_pos, nb_vel=nb_vel, nb_stamp=nb_stamp)
 
 
@@ -465,7 +549,7 @@ def fused_distance(
     with ``either_near`` (the layer scheme) also where the RSS range itself is below it: a
     GNSS fix far off must not hide a neighbour whose signal says it is close."""
     limit = section.rss_fusion_m if section.rss_fusion_m is not None else r2
-    fresh = ~np.isnan(erss) & (t - np.nan_to_num(rss_stamp, nan=-np.inf) <= RSS_FRESH_S)
+    fresh = ~np.isnan(erss) & (t - rss_stamp <= RSS_FRESH_S)  # (a NaN stamp compares False)
     rng_m = rss_range_m(section.rss, np.where(fresh, erss, 0.0), band)
     near = gnss_d < limit
     if either_near:
@@ -542,6 +626,7 @@ def realistic_observation(
     range_threat: bool = False,
     horizon_s: float = 0.0,
     leader: IntArray | None = None,
+    key_ij: tuple[IntArray, IntArray] | None = None,
 ) -> tuple[Observation, IntArray]:
     """The controller's input from knowledge alone, and the neighbour j of each of its pairs.
 
@@ -563,7 +648,65 @@ def realistic_observation(
             when the relative speed could close the range to ``r1`` within it in any direction.
         leader: ``(n,)`` each UAV's leader, to mark the pairs with one's own leader
             (``Observation.pair_leader``); None: not marked.
+        key_ij: the pair ``(i, j)`` of every table row (``key // n``, ``key % n``), when the
+            caller keeps them (:func:`simfc.knowledge.table_pairs`); None: computed here.
     """
+    obs, j, _ = observation_rows(
+        kn,
+        section,
+        r1,
+        r2,
+        t,
+        own_est,
+        own_vel,
+        has_leader,
+        neighbor_mask,
+        neighbor_timeout_s,
+        radius=radius,
+        range_threat=range_threat,
+        horizon_s=horizon_s,
+        leader=leader,
+        key_ij=key_ij,
+    )
+    return obs, j
+
+
+def _approach_within(
+    off: FloatArray, rel: FloatArray, speed: FloatArray, horizon_s: float, r1: float
+) -> BoolArray:
+    """``norm_rows(closest_approach(off, rel, horizon_s)) < r1`` per pair (``speed`` is
+    ``norm_rows(rel)``), worked out only for the pairs that could come that close: the
+    closest approach is no nearer than ``|off| - speed * horizon_s``, so a pair beyond ``r1``
+    by that much (and a margin far above any rounding) is not within it."""
+    dd = norm_rows(off)
+    span = speed * max(horizon_s, 0.0)  # (no horizon: the offset itself)
+    maybe = np.flatnonzero(dd - span < r1 + 1e-6 * (1.0 + dd + span))
+    out = np.zeros(len(off), dtype=bool)
+    if len(maybe):
+        ahead = closest_approach(take_rows(off, maybe), take_rows(rel, maybe), horizon_s)
+        out[maybe] = norm_rows(ahead) < r1
+    return out
+
+
+def observation_rows(
+    kn: Knowledge,
+    section: SensingSection,
+    r1: float,
+    r2: float,
+    t: float,
+    own_est: FloatArray,
+    own_vel: FloatArray,
+    has_leader: BoolArray,
+    neighbor_mask: BoolArray,
+    neighbor_timeout_s: float | FloatArray,
+    radius: float = np.inf,
+    range_threat: bool = False,
+    horizon_s: float = 0.0,
+    leader: IntArray | None = None,
+    key_ij: tuple[IntArray, IntArray] | None = None,
+) -> tuple[Observation, IntArray, IntArray]:
+    """:func:`realistic_observation`, and also the table row of each of its pairs (for
+    :func:`hold_threats`, which then need not look them up)."""
     age = t - kn.leader_stamp
     known = has_leader & (age <= section.leader_timeout_s)
     # (comparisons with NaN, "never", are False)
@@ -573,14 +716,17 @@ def realistic_observation(
         weak = kn.erss < np.where(kn.band == BAND_2G4, far[0], far[1])
         fresh &= ~(weak & (t - kn.rss_stamp <= RSS_FRESH_S))
     rows = np.flatnonzero(fresh)
-    i = kn.key[rows] // kn.n
-    j = kn.key[rows] % kn.n
-    pred = kn.nb_pos[rows] + kn.nb_vel[rows] * (t - kn.nb_stamp[rows])[:, None]
-    off = own_est[i] - pred
+    if key_ij is None:
+        i, j = kn.key[rows] // kn.n, kn.key[rows] % kn.n
+    else:
+        i, j = key_ij[0].take(rows), key_ij[1].take(rows)
+    nb_vel = take_rows(kn.nb_vel, rows)
+    pred = take_rows(kn.nb_pos, rows) + nb_vel * (t - kn.nb_stamp.take(rows))[:, None]
+    off = take_rows(own_est, i) - pred
     gnss_d = norm_rows(off)
-    erss, rss_t, band = kn.erss[rows], kn.rss_stamp[rows], kn.band[rows]
+    erss, rss_t, band = kn.erss.take(rows), kn.rss_stamp.take(rows), kn.band.take(rows)
     d = fused_distance(section, r2, gnss_d, erss, rss_t, band, t, either_near=range_threat)
-    rel = own_vel[i] - kn.nb_vel[rows]
+    rel = take_rows(own_vel, i) - nb_vel
     blind_m = BEARING_BLIND * bearing_sigma_m(section.gnss)
     if range_threat:
         # the nearer of the two ranges: eq. (13)'s EWMA makes an RSS range lag a closing pair
@@ -591,18 +737,22 @@ def realistic_observation(
         closing = -dot_rows(off, rel) / np.maximum(gnss_d, 1e-9) > CLOSING_MPS
         d = np.where(closing & (gnss_d >= blind_m), np.minimum(d, gnss_d), d)
     off = at_range(off, d)
-    near = d <= radius
-    if not np.all(near):
-        rows, i, j, off, d, rel = rows[near], i[near], j[near], off[near], d[near], rel[near]
-        erss, rss_t, band = erss[near], rss_t[near], band[near]
-    rss_ok = ~np.isnan(erss) & (t - np.nan_to_num(rss_t, nan=-np.inf) <= RSS_FRESH_S)
-    threat = rss_ok & (np.nan_to_num(erss, nan=-np.inf) >= rss_max_dbm(section.rss, band, r1))
+    # every row's threat is its own: worked out for all, then the rows within the radius kept
+    # (a NaN estimate or stamp, "none", compares False)
+    rss_ok = t - rss_t <= RSS_FRESH_S
+    rss_max = rss_max_dbm(section.rss, np.array([BAND_2G4, BAND_5G]), r1)
+    threat = rss_ok & (erss >= np.where(band == BAND_2G4, rss_max[0], rss_max[1]))
     if range_threat:
-        ahead = closest_approach(off, rel, horizon_s)
-        threat |= (d < r1) | (norm_rows(ahead) < r1)
+        speed = norm_rows(rel)
+        threat |= (d < r1) | _approach_within(off, rel, speed, horizon_s, r1)
         blind = d < blind_m
         if np.any(blind):  # GNSS cannot tell the bearing: the worst case within the horizon
-            threat |= blind & (d - norm_rows(rel) * horizon_s < r1)
+            threat |= blind & (d - speed * horizon_s < r1)
+    near = d <= radius
+    if not np.all(near):
+        keep = np.flatnonzero(near)
+        rows, i, j, threat = rows.take(keep), i.take(keep), j.take(keep), threat.take(keep)
+        off, nb_vel = take_rows(off, keep), take_rows(nb_vel, keep)
     obs = Observation(
         pos=own_est,
         vel=own_vel,
@@ -613,9 +763,9 @@ def realistic_observation(
         leader_age=np.where(known, age, 0.0),
         pair_i=i,
         pair_offset=off,
-        pair_vel=kn.nb_vel[rows],
+        pair_vel=nb_vel,
         pair_threat=threat,
         pair_rank=np.sign(i - j),
         pair_leader=None if leader is None else leader[i] == j,
     )
-    return obs, j
+    return obs, j, rows

@@ -21,13 +21,15 @@ each UAV holds its layer's altitude (assumption d), and the dynamics add the alt
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from simfc.controllers import ControllerSpec
 from simfc.controllers.base import BoolArray, FloatArray, FlockingParams, IntArray, Observation
 from simfc.separation import closest_approach
 from simfc.trajectory import arc
-from simfc.vec import dot_rows, norm_rows
+from simfc.vec import dot_rows, norm_rows, take_rows
 
 
 def predict_leader(obs: Observation) -> tuple[FloatArray, FloatArray]:
@@ -46,13 +48,46 @@ def predict_leader(obs: Observation) -> tuple[FloatArray, FloatArray]:
     return memo
 
 
+# per thread (runs in threads of one process must not see each other's): the last leader
+# velocities seen (a copy), and their speeds and headings (:func:`_speed_heading`)
+_HEADINGS = threading.local()
+
+
+def _speed_heading(v0: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The horizontal speed and heading of each row of ``v0`` ``(n, 3)``. Known leader
+    velocities change only where a status arrived, so they are worked out again only for
+    the rows whose bits differ from the previous call's in this thread (all rows for another
+    shape); the result is the same as working out every row."""
+    memo: tuple[FloatArray, FloatArray, FloatArray] | None = getattr(_HEADINGS, "last", None)
+    if (
+        memo is not None
+        and memo[0].shape == v0.shape
+        and v0.dtype == np.float64
+        and v0.flags.c_contiguous
+    ):
+        # bit for bit (-0.0 and 0.0 have different headings; a NaN row is worked out again)
+        ne = v0.view(np.int64) != memo[0].view(np.int64)
+        row_ne = ne[:, 0] | ne[:, 1] | ne[:, 2] if ne.shape[1] == 3 else ne.any(axis=1)
+        moved = np.flatnonzero(row_ne)
+        speed, heading = memo[1].copy(), memo[2].copy()
+        if len(moved):
+            vm = take_rows(v0, moved)
+            speed[moved] = np.hypot(vm[:, 0], vm[:, 1])
+            heading[moved] = np.arctan2(vm[:, 1], vm[:, 0])
+    else:
+        speed = np.hypot(v0[:, 0], v0[:, 1])
+        heading = np.arctan2(v0[:, 1], v0[:, 0])
+    # the memo keeps its own copies: the caller may write to what it is given
+    _HEADINGS.last = (np.array(v0, dtype=np.float64, order="C"), speed.copy(), heading.copy())
+    return speed, heading
+
+
 def _predict_leader(obs: Observation) -> tuple[FloatArray, FloatArray]:
     age = obs.leader_age
     if not np.any(age):
         return obs.leader_pos.copy(), obs.leader_vel.copy()  # nothing to predict across
     v0 = obs.leader_vel
-    speed = np.hypot(v0[:, 0], v0[:, 1])
-    heading = np.arctan2(v0[:, 1], v0[:, 0])
+    speed, heading = _speed_heading(v0)
     xy, vxy = arc(obs.leader_pos[:, :2], speed, heading, obs.leader_omega, age)
     q = np.column_stack([xy, obs.leader_pos[:, 2] + v0[:, 2] * age])
     v = np.column_stack([vxy, v0[:, 2]])
@@ -266,17 +301,18 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
     v2 = -params.k1 * grad
     v_sep = np.zeros_like(v2)
     if len(obs.pair_i):
-        ahead = closest_approach(
-            obs.pair_offset, obs.vel[obs.pair_i] - obs.pair_vel, params.horizon_s
-        )
-        v_sep = -params.k2 * threat_gradient(
-            obs.n, obs.pair_i, ahead, obs.pair_threat, params.threat
-        )
+        # every pair term below is summed over the threat set alone: its pairs, taken once
+        # (a few hundred of the tens of thousands of pairs in a large swarm)
+        t = np.flatnonzero(obs.pair_threat)
+        pi_t = obs.pair_i.take(t)
+        off_t = take_rows(obs.pair_offset, t)
+        rel_t = take_rows(obs.vel, pi_t) - take_rows(obs.pair_vel, t)
+        every = np.ones(len(t), dtype=bool)
+        ahead = closest_approach(off_t, rel_t, params.horizon_s)
+        v_sep = -params.k2 * threat_gradient(obs.n, pi_t, ahead, every, params.threat)
         if params.priority:
-            rel = obs.vel[obs.pair_i] - obs.pair_vel
-            v_sep += closing_cancel(
-                obs.n, obs.pair_i, obs.pair_offset, rel, obs.pair_threat, obs.pair_leader
-            )
+            whole = None if obs.pair_leader is None else obs.pair_leader.take(t)
+            v_sep += closing_cancel(obs.n, pi_t, off_t, rel_t, every, whole)
     vL = vL.copy()
     vL[:, 2] = 0.0
     v2[:, 2] = 0.0
@@ -285,7 +321,7 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
         # separation first: a UAV with a threat does not chase its leader meanwhile, or
         # (chase_clear) outside its band only in the directions that close on no threat
         if params.chase_clear:
-            v2 = clear_of_threats(v2, obs.pair_i, obs.pair_offset, obs.pair_threat)
+            v2 = clear_of_threats(v2, pi_t, off_t, every) if len(obs.pair_i) else v2.copy()
         else:
             v2[np.any(v_sep != 0.0, axis=1)] = 0.0
         alpha, base = speed_limit_alpha(v2, vL + v_sep, params.v_max)
@@ -296,15 +332,14 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
     if len(obs.pair_i) and obs.pair_rank is not None:
         out[:, 2] = vertical_resolution(
             obs.n,
-            obs.pair_i,
+            pi_t,
             # the altitude difference a moment ahead: a pair one of which already climbs or
             # descends agrees on the sides from the same (antisymmetric) number
-            obs.pair_offset[:, 2]
-            + (obs.vel[obs.pair_i, 2] - obs.pair_vel[:, 2]) * VERTICAL_LOOKAHEAD_S,
-            obs.pair_rank,
-            obs.pair_threat,
+            off_t[:, 2] + rel_t[:, 2] * VERTICAL_LOOKAHEAD_S,
+            obs.pair_rank.take(t),
+            every,
             params.dz_max,
-            norm_rows(obs.pair_offset),
+            norm_rows(off_t),
             obs.layer_dz,
             params.alt_gain,
         )

@@ -59,6 +59,7 @@ from simfc.network.routing import BackboneRouting, TreeRoutes, expand
 from simfc.network.topology import RadioTopology
 from simfc.scenario import Scenario
 from simfc.swarm import Hierarchy
+from simfc.vec import lexsort_seq_time
 
 _DELIVERY_FIELDS = tuple(f.name for f in fields(Deliveries))
 
@@ -470,7 +471,7 @@ class ChannelNetwork(FrameSource):
         keep = ints()
         if D is not None:
             key = D.key
-            o = np.lexsort((D.seq, D.ready, key))
+            o = lexsort_seq_time(D.seq, D.ready, key)
             first = first_of_runs(key[o])
             start = np.maximum.accumulate(np.where(first, np.arange(len(o)), 0))
             drop = np.zeros(len(D), dtype=bool)

@@ -47,6 +47,7 @@ from simfc.network.channel.tables import (
 from simfc.network.propagation import distance_m
 from simfc.network.routing import expand
 from simfc.scenario import ChannelSection
+from simfc.vec import argsort_ids, lexsort_seq_time
 
 LEAF = 16  # cKDTree's default leaf size: a group this small is one leaf
 
@@ -56,7 +57,7 @@ XYZ = tuple[FloatArray, FloatArray, FloatArray]
 def d2_of(xyz: XYZ, a: IntArray, b: IntArray) -> FloatArray:
     """Squared distances between UAVs ``a`` and ``b`` (``dx*dx + dy*dy + dz*dz``)."""
     x, y, z = xyz
-    dx, dy, dz = x[a] - x[b], y[a] - y[b], z[a] - z[b]
+    dx, dy, dz = x.take(a) - x.take(b), y.take(a) - y.take(b), z.take(a) - z.take(b)
     return dx * dx + dy * dy + dz * dz
 
 
@@ -165,8 +166,8 @@ def contention(
     hi_, hj = np.concatenate(hi_l), np.concatenate(hj_l)
 
     def around(x: FloatArray) -> FloatArray:  # sum of x over each one's CS neighbours
-        out = np.bincount(ci, weights=x[cj], minlength=nq)
-        return np.asarray(out + np.bincount(cj, weights=x[ci], minlength=nq), dtype=np.float64)
+        out = np.bincount(ci, weights=x.take(cj), minlength=nq)
+        return np.asarray(out + np.bincount(cj, weights=x.take(ci), minlength=nq), dtype=np.float64)
 
     rho = u + around(u)
     a_ = 1.0 - (rho - u) / np.maximum(1.0, rho)
@@ -223,7 +224,7 @@ def synchronous_starts(
     spreads the rest of the period's load. Pairs come from a sweep in time within each (run,
     channel) group, then a distance test: no pair enumeration in space.
     """
-    o = np.lexsort((seq, ready, key))
+    o = lexsort_seq_time(seq, ready, key)
     first = o[first_of_runs(key[o])]
     idle = (ready[first] >= t) & (busy0[key[first]] <= ready[first])
     f = first[idle]
@@ -259,7 +260,7 @@ def distinct_others(key: IntArray, k: IntArray, hi: IntArray) -> IntArray:
     j counts when the previous position with its key is at or before k (its first in the
     window), less one where k's own key comes again in the window."""
     n = len(key)
-    o = np.lexsort((np.arange(n), key))
+    o = argsort_ids(key)  # (by key, then position: a stable sort)
     same = key[o][1:] == key[o][:-1]
     prev = np.full(n, -1, dtype=np.int64)
     nxt = np.full(n, -1, dtype=np.int64)
@@ -303,7 +304,7 @@ def deferral_collisions(
     if n < 2:
         return out
     r = np.maximum(ready, t)
-    o = np.lexsort((seq, r, group))
+    o = lexsort_seq_time(seq, r, group)
     g, ro, acc, ko = group[o], r[o], access[o], key[o]
     first = first_of_runs(g)
     starts = where_(first)
@@ -424,7 +425,7 @@ def schedule(
     each interface's values (``gid * span``); offsets, sums and maxima restart at every run, so
     a run's finishes round as they do alone.
     """
-    o = np.lexsort((seq, ready, key))
+    o = lexsort_seq_time(seq, ready, key)
     ks, ss = key[o], service[o]
     rs = np.maximum(ready[o], tl.t)
     first = first_of_runs(ks)
