@@ -14,7 +14,9 @@ Each control period, in this order:
 
 Knowledge is kept with ``n`` = UAVs of the batch (pair keys ``i * n + j``); a field agent fills
 only its own row. The functions hold no state: the caller keeps the
-:class:`~simfc.sensing.Knowledge` and passes it in.
+:class:`~simfc.sensing.Knowledge` and passes it in. (One memo: :func:`table_pairs` keeps, on
+the :class:`Rules`, what it derived from a table's keys until the key array is another
+object; it gives what computing afresh would.)
 """
 
 from __future__ import annotations
