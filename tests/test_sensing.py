@@ -121,7 +121,7 @@ def test_threat_set_by_rss_in_the_observation() -> None:
         1.0,
     )
     mask = np.ones(len(kn.key), dtype=bool)
-    obs, j = sensing.realistic_observation(
+    obs, j, _ = sensing.realistic_observation(
         kn, s, 2.0, 70.0, 0.0, pos, np.zeros((n, 3)), np.array([False, True, True]), mask, 3.0
     )
     threat = dict(zip(j.tolist(), obs.pair_threat.tolist(), strict=True))

@@ -276,7 +276,7 @@ def observe(
     kn = forget(rules, kn, t)
     fl = rules.scenario.flocking
     ki, kj, ok, timeout = table_pairs(rules, kn)
-    obs, j, rows = sensing.observation_rows(
+    obs, j, rows = sensing.realistic_observation(
         kn,
         rules.scenario.sensing,
         rules.params.threat,

@@ -388,7 +388,7 @@ def hold_threats(
     collision-avoidance advisory lasts until the pair is clear: a noisy range must not switch
     a resolution on and off. The pairs that are threats now are stamped in the knowledge;
     pairs stamped within ``hold_s`` are threats too. ``rows``: the table row of each pair
-    when the caller has them (:func:`observation_rows`); None: looked up."""
+    when the caller has them (:func:`realistic_observation`); None: looked up."""
     if hold_s <= 0.0 or kn.threat_stamp is None or len(obs.pair_i) == 0:
         return kn, obs
     if rows is None:
@@ -611,6 +611,23 @@ def update_leader(
     )
 
 
+def _approach_within(
+    off: FloatArray, rel: FloatArray, speed: FloatArray, horizon_s: float, r1: float
+) -> BoolArray:
+    """``norm_rows(closest_approach(off, rel, horizon_s)) < r1`` per pair (``speed`` is
+    ``norm_rows(rel)``), worked out only for the pairs that could come that close: the
+    closest approach is no nearer than ``|off| - speed * horizon_s``, so a pair beyond ``r1``
+    by that much (and a margin far above any rounding) is not within it."""
+    dd = norm_rows(off)
+    span = speed * max(horizon_s, 0.0)  # (no horizon: the offset itself)
+    maybe = np.flatnonzero(dd - span < r1 + 1e-6 * (1.0 + dd + span))
+    out = np.zeros(len(off), dtype=bool)
+    if len(maybe):
+        ahead = closest_approach(take_rows(off, maybe), take_rows(rel, maybe), horizon_s)
+        out[maybe] = norm_rows(ahead) < r1
+    return out
+
+
 def realistic_observation(
     kn: Knowledge,
     section: SensingSection,
@@ -627,8 +644,9 @@ def realistic_observation(
     horizon_s: float = 0.0,
     leader: IntArray | None = None,
     key_ij: tuple[IntArray, IntArray] | None = None,
-) -> tuple[Observation, IntArray]:
-    """The controller's input from knowledge alone, and the neighbour j of each of its pairs.
+) -> tuple[Observation, IntArray, IntArray]:
+    """The controller's input from knowledge alone, the neighbour j of each of its pairs and
+    the table row of each (for :func:`hold_threats`, which then need not look them up).
 
     Args:
         own_est, own_vel: ``(n, 3)`` own position estimates and velocities.
@@ -651,62 +669,6 @@ def realistic_observation(
         key_ij: the pair ``(i, j)`` of every table row (``key // n``, ``key % n``), when the
             caller keeps them (:func:`simfc.knowledge.table_pairs`); None: computed here.
     """
-    obs, j, _ = observation_rows(
-        kn,
-        section,
-        r1,
-        r2,
-        t,
-        own_est,
-        own_vel,
-        has_leader,
-        neighbor_mask,
-        neighbor_timeout_s,
-        radius=radius,
-        range_threat=range_threat,
-        horizon_s=horizon_s,
-        leader=leader,
-        key_ij=key_ij,
-    )
-    return obs, j
-
-
-def _approach_within(
-    off: FloatArray, rel: FloatArray, speed: FloatArray, horizon_s: float, r1: float
-) -> BoolArray:
-    """``norm_rows(closest_approach(off, rel, horizon_s)) < r1`` per pair (``speed`` is
-    ``norm_rows(rel)``), worked out only for the pairs that could come that close: the
-    closest approach is no nearer than ``|off| - speed * horizon_s``, so a pair beyond ``r1``
-    by that much (and a margin far above any rounding) is not within it."""
-    dd = norm_rows(off)
-    span = speed * max(horizon_s, 0.0)  # (no horizon: the offset itself)
-    maybe = np.flatnonzero(dd - span < r1 + 1e-6 * (1.0 + dd + span))
-    out = np.zeros(len(off), dtype=bool)
-    if len(maybe):
-        ahead = closest_approach(take_rows(off, maybe), take_rows(rel, maybe), horizon_s)
-        out[maybe] = norm_rows(ahead) < r1
-    return out
-
-
-def observation_rows(
-    kn: Knowledge,
-    section: SensingSection,
-    r1: float,
-    r2: float,
-    t: float,
-    own_est: FloatArray,
-    own_vel: FloatArray,
-    has_leader: BoolArray,
-    neighbor_mask: BoolArray,
-    neighbor_timeout_s: float | FloatArray,
-    radius: float = np.inf,
-    range_threat: bool = False,
-    horizon_s: float = 0.0,
-    leader: IntArray | None = None,
-    key_ij: tuple[IntArray, IntArray] | None = None,
-) -> tuple[Observation, IntArray, IntArray]:
-    """:func:`realistic_observation`, and also the table row of each of its pairs (for
-    :func:`hold_threats`, which then need not look them up)."""
     age = t - kn.leader_stamp
     known = has_leader & (age <= section.leader_timeout_s)
     # (comparisons with NaN, "never", are False)

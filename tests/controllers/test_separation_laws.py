@@ -282,7 +282,7 @@ def test_a_threat_is_held_for_threat_hold_s_then_released() -> None:
             1.0,
         )
         mask = np.ones(len(kn.key), dtype=bool)
-        obs, j = sensing.realistic_observation(
+        obs, j, _ = sensing.realistic_observation(
             kn,
             s,
             6.0,
@@ -417,7 +417,7 @@ def test_a_pair_without_a_bearing_is_judged_in_the_worst_direction(
         band,
         1.0,
     )
-    obs, _ = sensing.realistic_observation(
+    obs, _, _ = sensing.realistic_observation(
         kn,
         s,
         6.0,
@@ -461,7 +461,7 @@ def test_a_lagging_rss_range_does_not_hide_a_closing_pair(
         kn, np.array([0]), np.array([1]), rss_dbm(np.array([20.0]), s.rss.A_5g_dbm, s.rss.q),
         np.array([0.0]), band, 1.0,
     )  # fmt: skip
-    obs, _ = sensing.realistic_observation(
+    obs, _, _ = sensing.realistic_observation(
         kn, s, 6.0, 70.0, 0.0, own, vel, np.array([False, True]),
         np.ones(len(kn.key), dtype=bool), 30.0, range_threat=range_threat, horizon_s=3.0,
     )  # fmt: skip
@@ -471,7 +471,7 @@ def test_a_lagging_rss_range_does_not_hide_a_closing_pair(
         assert bool(obs.pair_threat[0]) == range_threat
     if range_threat and bias_m < 5.0:  # the same pair, steady: its RSS range stands
         still = np.zeros_like(vel)
-        obs, _ = sensing.realistic_observation(
+        obs, _, _ = sensing.realistic_observation(
             kn, s, 6.0, 70.0, 0.0, own, still, np.array([False, True]),
             np.ones(len(kn.key), dtype=bool), 30.0, range_threat=True, horizon_s=3.0,
         )  # fmt: skip
