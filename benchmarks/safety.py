@@ -110,6 +110,24 @@ CASES: list[tuple[str, str, list[str]]] = [
     ("crossing clusters", "line", CROSSING),
     ("crossing clusters, ideal", "line", [*CROSSING, "sensing.mode=ideal"]),
     ("size 1000 line", "line", ["swarm.size=1000", "pingall.enabled=false"]),
+    # a narrow band in wind: r1 5 m, r2 40 m (a band of [10, 35] m), 60 UAVs
+    (
+        "size 60 circle, r 5/40, wind 6",
+        "circle",
+        ["swarm.size=60", "flocking.r1_m=5", "flocking.r2_m=40", *WINDY_MINUTE],
+    ),
+    # receivers poorer than the default (4.5 m an axis of a pair's offset, where the
+    # default's is 2.2 m) in a dense swarm: the threat radius widened to 13.2 m
+    (
+        "size 200 circle, GNSS 3 m / 1 m, wind 6",
+        "circle",
+        [
+            "swarm.size=200",
+            "sensing.gnss.bias_sigma_m=3",
+            "sensing.gnss.noise_sigma_m=1",
+            *WINDY_MINUTE,
+        ],
+    ),
 ]
 POOR_GNSS = [
     "sensing.gnss.bias_sigma_m=20",

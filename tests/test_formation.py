@@ -208,6 +208,63 @@ def test_the_start_is_laid_out_on_the_widened_threat_radius_where_it_fits(
     assert np.all(d >= env.inner - 1e-6) and np.all(d <= env.outer + 1e-6)
 
 
+@pytest.mark.parametrize(
+    ("size", "bias", "noise"), [(200, 3.0, 1.0), (200, 5.0, 2.0), (60, 5.0, 2.0), (40, 1.5, 0.5)]
+)
+def test_swarm_size_alone_is_laid_out_on_the_radius_its_receivers_need(
+    size: int, bias: float, noise: float
+) -> None:
+    """``swarm.size`` alone with receivers poorer than the default: the shape is chosen so
+    that same-layer UAVs start outside the widened threat radius by r1 (a 200-UAV circle with
+    3 m / 1 m fixes had 2 collisions on the 6 m radius and a lattice 8 m apart, 0 on this
+    one), every follower inside its envelope; r2 = 30 m with the default receivers too (its
+    shape once fell back to the scheme's 8 m)."""
+    from simfc import scenario as scn
+    from simfc.world import build_world, initial_state
+
+    r2 = ["flocking.r2_m=30"] if bias == 1.5 else []
+    s = scn.load(
+        "circle",
+        [
+            f"swarm.size={size}",
+            f"sensing.gnss.bias_sigma_m={bias}",
+            f"sensing.gnss.noise_sigma_m={noise}",
+            *r2,
+            "scenario.duration_s=5",
+        ],
+    )
+    w = build_world(s)
+    pos = initial_state(w).pos
+    r1, wide = s.flocking.r1_m, threat_radius(s.flocking, s.sensing)
+    assert wide > threat_radius(s.flocking) and w.params.threat == wide
+    assert _layer_gap(pos, w.hierarchy.layer) >= wide + r1 - 1e-6
+    env = Envelope.of(r1, s.flocking.r2_m, wide)
+    f, lead = w.hierarchy.pairs()
+    d = np.linalg.norm(pos[f] - pos[lead], axis=1)
+    assert np.all(d >= env.inner - 1e-6) and np.all(d <= env.outer + 1e-6)
+    assert w.hierarchy.n == size
+
+
+def test_receivers_too_poor_for_a_size_are_refused_in_one_line() -> None:
+    """7 m / 3 m fixes (10.8 m an axis of a pair's offset) tell bearings only beyond 21.5 m:
+    200 UAVs 25.3 m apart do not fit in eight layers at r2 = 70 m. The scheme's 8 m lattice
+    would fly them into each other, so the size is refused, naming the receivers."""
+    from simfc import scenario as scn
+    from simfc.world import build_world
+
+    s = scn.load(
+        "circle",
+        ["swarm.size=200", "sensing.gnss.bias_sigma_m=7", "sensing.gnss.noise_sigma_m=3"],
+    )
+    with pytest.raises(InputError) as err:
+        build_world(s)
+    text = str(err.value)
+    assert err.value.field == "swarm.size" and "\n" not in text
+    assert "sensing.gnss" in text and "25.3 m apart" in text and "flocking.r2_m" in text
+    # the same receivers with a shape given: flown (the start on the scheme's spacing)
+    build_world(scn.load("circle", ["sensing.gnss.bias_sigma_m=7", "sensing.gnss.noise_sigma_m=3"]))
+
+
 @pytest.mark.parametrize(("shape", "r2"), [([12], 14.0), ([12], 16.0), ([6], 12.0), ([2], 10.0)])
 def test_a_tight_backbone_starts_outside_its_leaders_threat_radius(
     shape: list[int], r2: float

@@ -120,10 +120,10 @@ def _read_table(path: Path) -> Any:
 
 def _load_simulation(d: Path) -> RunData:
     from simfc import scenario as scn
-    from simfc.swarm import build_hierarchy
+    from simfc.swarm import hierarchy_of
 
     sc = scn.load(str(d / "scenario.toml"))
-    h = build_hierarchy(sc.swarm, sc.flocking, sc.network.channel)
+    h = hierarchy_of(sc)
     table = _read_table(d / "trajectory.parquet")
     try:
         metrics = json.loads((d / "metrics.json").read_text())
@@ -163,11 +163,11 @@ def field_grid(t_end: float, T0: float) -> FloatArray:
 
 def _load_flight(d: Path) -> RunData:
     from simfc.field.flightlog import flight_metrics, mission_window, read_flight, resample
-    from simfc.swarm import build_hierarchy
+    from simfc.swarm import hierarchy_of
 
     flight = read_flight(d)
     sc = flight.scenario
-    h = build_hierarchy(sc.swarm, sc.flocking, sc.network.channel)
+    h = hierarchy_of(sc)
     _, end = mission_window(flight)
     t = field_grid(end, sc.timing.T0_s)
     pos, vel, _ = resample(flight, t)

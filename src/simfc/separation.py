@@ -46,24 +46,37 @@ def scheme_radius(r1_m: float) -> float:
     return r1_m + max(r1_m, 4.0)
 
 
+WIDEN_MAX_OF_R2 = 1.0 / 3.0  # beyond the scheme's own radius, r_t is widened up to r2 / 3
+
+
 def threat_radius(section: FlockingSection, sensing: SensingSection | None = None) -> float:
     """The radius of the threat set (m): as given, else r1 for the paper's scheme and
     ``r1 + max(r1, 4 m)`` for the layer scheme, widened to ``r1 + 2.5 sigma`` where a pair's
-    offset comes from GNSS fixes good enough to tell bearings (``sensing`` realistic,
-    :func:`bearings_trusted`), sigma being one axis of the offset's error
-    (:func:`simfc.sensing.bearing_sigma_m`; the default receivers': 2.24 m, so 7.6 m at
+    offset comes from GNSS fixes (``sensing`` realistic), sigma being one axis of the offset's
+    error (:func:`simfc.sensing.bearing_sigma_m`; the default receivers': 2.24 m, so 7.6 m at
     r1 = 2 m). A pair is then pushed apart from a distance its fixes' errors rarely reverse
-    (``docs/model.md``, "the threat radius and the receivers")."""
+    (``docs/model.md``, "the threat radius and the receivers").
+
+    Fixes that cannot tell a bearing at the scheme's own radius (``BEARING_BLIND`` sigmas
+    beyond it) widen it up to ``r2 / 3`` (``WIDEN_MAX_OF_R2``), where ``r1 + 2.5 sigma``
+    would be more, as long as they tell the bearing there; fixes worse than that (20 m
+    receivers) keep the scheme's radius and fly "blind" (:func:`bearings_trusted`)."""
     if section.threat_radius_m is not None:
         return section.threat_radius_m
     if section.threat_scope == "siblings":
         return section.r1_m
-    margin = scheme_radius(section.r1_m) - section.r1_m
-    if sensing is not None and sensing.mode != "ideal" and bearings_trusted(sensing, section):
-        from simfc.sensing import bearing_sigma_m
+    scheme = scheme_radius(section.r1_m)
+    if sensing is None or sensing.mode == "ideal":
+        return scheme
+    from simfc.sensing import BEARING_BLIND, bearing_sigma_m
 
-        margin = max(margin, GNSS_MARGIN_SIGMAS * bearing_sigma_m(sensing.gnss))
-    return section.r1_m + margin
+    sigma = bearing_sigma_m(sensing.gnss)
+    wide = section.r1_m + max(scheme - section.r1_m, GNSS_MARGIN_SIGMAS * sigma)
+    if BEARING_BLIND * sigma < scheme:
+        return wide  # the margin of stop 22 (the region before the cap existed)
+    cap = max(scheme, WIDEN_MAX_OF_R2 * section.r2_m)
+    wide = min(wide, cap)
+    return wide if BEARING_BLIND * sigma < wide else scheme
 
 
 def neighbor_ok(h: Hierarchy, neighbors: str, scope: str, i: IntArray, j: IntArray) -> BoolArray:
@@ -207,8 +220,8 @@ def hold_when_hemmed(sensing: SensingSection, flocking: FlockingSection) -> bool
 
 def bearings_trusted(sensing: SensingSection, flocking: FlockingSection) -> bool:
     """Do the GNSS fixes tell a neighbour's bearing at the threat radius? Where
-    ``BEARING_BLIND`` sigmas of a pair's offset are below the radius the scheme would use
-    without widening it (``r1 + max(r1, 4 m)``, or as given)."""
+    ``BEARING_BLIND`` sigmas of a pair's offset are below the radius flown
+    (:func:`threat_radius`, widened for them where it can be)."""
     from simfc.sensing import BEARING_BLIND, bearing_sigma_m
 
-    return BEARING_BLIND * bearing_sigma_m(sensing.gnss) < threat_radius(flocking)
+    return BEARING_BLIND * bearing_sigma_m(sensing.gnss) < threat_radius(flocking, sensing)

@@ -29,8 +29,14 @@ from simfc.formation import (
     min_layer_gap,
     tree_offsets,
 )
-from simfc.scenario import ChannelSection, FlockingSection, SwarmSection
-from simfc.separation import threat_radius
+from simfc.scenario import (
+    ChannelSection,
+    FlockingSection,
+    Scenario,
+    SensingSection,
+    SwarmSection,
+)
+from simfc.separation import scheme_radius, threat_radius
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -310,29 +316,71 @@ def _cut(
     return ids[:size], parent[:size], layer[:size]
 
 
+def _shape_for_size(
+    section: SwarmSection,
+    flocking: FlockingSection | None,
+    channel: ChannelSection | None,
+    sensing: SensingSection | None,
+) -> list[int]:
+    """:func:`build_hierarchy`'s shape for ``swarm.size`` alone."""
+    assert section.size is not None
+    f = flocking if flocking is not None else FlockingSection()
+    c = channel if channel is not None else ChannelSection()
+    s = sensing if sensing is not None else SensingSection()
+    interleave = f.threat_scope == "layer" and c.channel_plan != "per-cluster"
+    limit = c.per_layer_max_uavs if c.channel_plan == "auto" else 0
+    scheme, wide = threat_radius(f), threat_radius(f, s)
+
+    def shape_on(r_t: float) -> list[int]:
+        env = Envelope.of(f.r1_m, f.r2_m, r_t)
+        assert section.size is not None
+        return auto_shape(section.size, env, section.layer_step_m, interleave, limit)
+
+    if wide == scheme:
+        return shape_on(scheme)
+    try:
+        return shape_on(wide)
+    except InputError as exc:
+        from simfc.sensing import BEARING_BLIND, bearing_sigma_m
+
+        sigma = bearing_sigma_m(s.gnss)
+        if f.threat_radius_m is None and BEARING_BLIND * sigma >= scheme_radius(f.r1_m):
+            what = exc.reason.split(" (raise")[0]
+            raise InputError(
+                "swarm.size",
+                f"{what}, with same-layer UAVs {wide + f.r1_m:.1f} m apart: sensing.gnss's "
+                f"errors ({sigma:.1f} m an axis of a pair's offset) tell a neighbour's bearing "
+                f"only beyond {BEARING_BLIND * sigma:.1f} m, so the threat radius is "
+                f"{wide:.1f} m (raise flocking.r2_m, better receivers, or give swarm.shape)",
+            ) from None
+        return shape_on(scheme)
+
+
 def build_hierarchy(
     section: SwarmSection,
     flocking: FlockingSection | None = None,
     channel: ChannelSection | None = None,
+    sensing: SensingSection | None = None,
 ) -> Hierarchy:
     """The hierarchy a ``[swarm]`` section describes (checked).
 
     ``size`` alone (no ``backbone``) chooses the hierarchy (:func:`auto_shape`) for the radii
-    of ``flocking`` and the channel plan of ``channel`` (the defaults when None): clusters
-    interleave only where one channel per layer can carry them.
+    of ``flocking``, the channel plan of ``channel`` and the receivers of ``sensing`` (the
+    defaults when None): clusters interleave only where one channel per layer can carry
+    them, and same-layer UAVs start outside the threat radius the run flies with
+    (:func:`simfc.separation.threat_radius`, widened for the receivers' errors). Where no
+    shape holds that spacing, the shape chosen on the scheme's radius ``r1 + max(r1, 4 m)``
+    (its start formation then falls back to it, ``world.initial_state``) while the fixes
+    tell bearings at that radius; fixes that need the wider radius to tell them are refused.
 
     Raises:
-        InputError: unknown leader, a cycle, no root or two roots, a follower above its leader.
+        InputError: unknown leader, a cycle, no root or two roots, a follower above its
+            leader; no shape for ``size`` (names the parameters).
     """
     if section.shape is not None:
         ids, parent, layer = _from_shape(section.shape)
     elif section.size is not None and section.backbone is None:
-        f = flocking if flocking is not None else FlockingSection()
-        env = Envelope.of(f.r1_m, f.r2_m, threat_radius(f))
-        c = channel if channel is not None else ChannelSection()
-        interleave = f.threat_scope == "layer" and c.channel_plan != "per-cluster"
-        limit = c.per_layer_max_uavs if c.channel_plan == "auto" else 0
-        shape = auto_shape(section.size, env, section.layer_step_m, interleave, limit)
+        shape = _shape_for_size(section, flocking, channel, sensing)
         ids, parent, layer = _cut(*_from_shape(shape), section.size)
     elif section.size is not None:
         ids, parent, layer = _from_size(section.size, section.backbone or 1)
@@ -344,6 +392,14 @@ def build_hierarchy(
         parent=par,
         layer=np.asarray(layer, dtype=np.int64),
         root=int(np.flatnonzero(par == -1)[0]),
+    )
+
+
+def hierarchy_of(scenario: Scenario) -> Hierarchy:
+    """The hierarchy a scenario flies (:func:`build_hierarchy` on its swarm, radii, channel
+    plan and receivers): what every part that rebuilds a run's hierarchy must use."""
+    return build_hierarchy(
+        scenario.swarm, scenario.flocking, scenario.network.channel, scenario.sensing
     )
 
 

@@ -24,7 +24,7 @@ from simfc.limits import check_memory
 from simfc.rng import stream
 from simfc.scenario import Scenario
 from simfc.separation import threat_radius, vertical_room
-from simfc.swarm import Hierarchy, SwarmState, build_hierarchy, initial_positions, layer_altitudes
+from simfc.swarm import Hierarchy, SwarmState, hierarchy_of, initial_positions, layer_altitudes
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -74,7 +74,7 @@ def build_world(scenario: Scenario) -> World:
     tr = traj.build(scenario.trajectory)
     check_track_speed(scenario, tr)
     check_memory(scenario)  # before the hierarchy: a swarm too big for memory fails here
-    h = build_hierarchy(scenario.swarm, scenario.flocking, scenario.network.channel)
+    h = hierarchy_of(scenario)
     duration = run_duration_s(scenario, tr)
     faults.check(scenario.faults, h, duration, scenario.network.backend)
     alt = layer_altitudes(scenario.swarm, h.depth)
@@ -131,7 +131,8 @@ def initial_state(world: World) -> SwarmState:
 
     # the UAVs start outside the threat radius the run flies with (world.params.threat,
     # widened for the receivers' errors) where the formation holds it; else on the scheme's
-    # (the shape chosen from swarm.size is chosen on that one, build_hierarchy)
+    # (the shape chosen from swarm.size is chosen to hold the widened one where some shape
+    # does, swarm.build_hierarchy)
     scheme, wide = threat_radius(sc.flocking), world.params.threat
     try:
         pos = lay_out(wide)

@@ -24,7 +24,7 @@ from simfc.controllers.base import FlockingParams, Observation, pairs_with_leade
 from simfc.network.propagation import BAND_5G, rss_dbm
 from simfc.network.topology import RadioTopology
 from simfc.scenario import load
-from simfc.swarm import build_hierarchy
+from simfc.swarm import hierarchy_of
 
 BASELINES = ("apf-lf", "boids", "olfati-saber", "vasarhelyi")
 P = FlockingParams(r1=2.0, r2=70.0, k1=0.5, k2=0.5, v_max=15.0)
@@ -172,7 +172,7 @@ def test_olfati_lattice_term_acts_on_the_leader() -> None:
 
 def _rules(controller: str) -> knowledge.Rules:
     sc = load("line", [f'flocking.controller="{controller}"'])
-    h = build_hierarchy(sc.swarm, sc.flocking, sc.network.channel)
+    h = hierarchy_of(sc)
     topo = RadioTopology.build(h, sc.network.channel)
     spec = controllers.spec(controller)
     return knowledge.Rules.build(sc, h, topo, spec, np.full(h.n, 3.0))

@@ -156,6 +156,42 @@ def test_the_threat_radius_covers_two_and_a_half_sigmas_of_a_pairs_fixes() -> No
     assert build_world(sc.load("line", ["sensing.mode=ideal"])).params.threat == 6.0
 
 
+@pytest.mark.parametrize(
+    ("bias", "noise", "r2", "expect", "trusted"),
+    [
+        (1.5, 0.5, 70.0, 2.0 + 2.5 * np.sqrt(2 * 2.5), True),  # the default receivers
+        # fixes that cannot tell a bearing at the scheme's 6 m: widened to r1 + 2.5 sigma,
+        # where they do tell it
+        (3.0, 1.0, 70.0, 2.0 + 2.5 * np.sqrt(20.0), True),
+        (5.0, 2.0, 70.0, 2.0 + 2.5 * np.sqrt(58.0), True),
+        # r1 + 2.5 sigma beyond r2 / 3: the cap, still beyond 2 sigma
+        (7.0, 3.0, 70.0, 70.0 / 3.0, True),
+        # r2 = 30 m caps it at 10 m, still beyond 2 sigma (8.9 m)
+        (3.0, 1.0, 30.0, 10.0, True),
+        # 2 sigma beyond the cap: blind, the scheme's radius
+        (10.0, 5.0, 70.0, 6.0, False),
+        (5.0, 2.0, 30.0, 6.0, False),
+        (20.0, 10.0, 70.0, 6.0, False),
+    ],
+)
+def test_the_threat_radius_is_widened_while_the_fixes_tell_bearings_there(
+    bias: float, noise: float, r2: float, expect: float, trusted: bool
+) -> None:
+    """Independent of ``threat_radius``: sigma = sqrt(2 (bias^2 + noise^2)); the radius is
+    r1 + max(r1, 4 m, 2.5 sigma), at most max(6 m, r2 / 3) where 2 sigma >= 6 m, and the
+    scheme's 6 m where 2 sigma is not below what that leaves (no cliff at 2 sigma = 6 m)."""
+    from simfc.separation import bearings_trusted, threat_radius
+
+    fl = sc.FlockingSection(r2_m=r2)
+    sensing = SensingSection(gnss=GnssSection(bias_sigma_m=bias, noise_sigma_m=noise))
+    sigma = np.sqrt(2.0 * (bias**2 + noise**2))
+    assert threat_radius(fl, sensing) == pytest.approx(expect)
+    assert bearings_trusted(sensing, fl) is trusted
+    assert bool(2.0 * sigma < threat_radius(fl, sensing)) is trusted
+    # ideal sensing is never widened
+    assert threat_radius(fl, SensingSection(mode="ideal", gnss=sensing.gnss)) == 6.0
+
+
 # ----------------------------------------------------------------- chasing clear of threats
 
 

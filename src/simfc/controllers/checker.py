@@ -26,13 +26,13 @@ from simfc.controllers.registry import ControllerSpec, spec
 from simfc.neighbors import NeighborList, directed, pair_offsets
 from simfc.scenario import load
 from simfc.sensing import ideal_observation
-from simfc.swarm import SwarmState, build_hierarchy, initial_positions
+from simfc.swarm import SwarmState, hierarchy_of, initial_positions
 
 
 def _observation(sc_spec: ControllerSpec, seed: int) -> tuple[Observation, FlockingParams]:
     sc = load("line", ["swarm.shape=[3,3]"])
     params = FlockingParams.from_section(sc.flocking, sc.sensing)
-    h = build_hierarchy(sc.swarm, sc.flocking, sc.network.channel)
+    h = hierarchy_of(sc)
     rng = np.random.default_rng(seed)
     pos = initial_positions(sc.swarm, h, np.zeros(2), 0.0, params.r1, rng)
     pos[:, :2] += rng.normal(0.0, 0.5 * params.r1, (h.n, 2))

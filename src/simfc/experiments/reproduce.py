@@ -454,12 +454,12 @@ def separation_line(overrides: list[str]) -> str:
     from simfc import scenario as scn
     from simfc.controllers.base import FlockingParams
     from simfc.network.topology import plan_of
-    from simfc.swarm import build_hierarchy
+    from simfc.swarm import hierarchy_of
 
     s = scn.load("line", overrides)
     f = s.flocking
     p = FlockingParams.from_section(f, s.sensing)  # what the runs' controllers use
-    plan = plan_of(s.network.channel, build_hierarchy(s.swarm, f, s.network.channel))
+    plan = plan_of(s.network.channel, hierarchy_of(s))
     chase = ", threatened followers outside their band chasing clear of threats"
     if f.threat_scope == "siblings":
         return (

@@ -448,7 +448,7 @@ def _batches(todo: list[RunItem], batch_size: int, workers: int) -> list[list[in
     if batch_size <= 1:
         return [[i] for i in range(len(todo))]
     from simfc.simulation import batch_groups
-    from simfc.swarm import build_hierarchy
+    from simfc.swarm import hierarchy_of
     from simfc.world import steps
 
     groups = batch_groups([it.scenario for it in todo])
@@ -456,13 +456,7 @@ def _batches(todo: list[RunItem], batch_size: int, workers: int) -> list[list[in
     tasks = [g[k : k + size] for g in groups for k in range(0, len(g), size)]
 
     def cost(task: list[int]) -> int:
-        return sum(
-            steps(todo[i].scenario)
-            * build_hierarchy(
-                todo[i].scenario.swarm, todo[i].scenario.flocking, todo[i].scenario.network.channel
-            ).n
-            for i in task
-        )
+        return sum(steps(todo[i].scenario) * hierarchy_of(todo[i].scenario).n for i in task)
 
     return sorted(tasks, key=cost, reverse=True)
 

@@ -30,7 +30,7 @@ import numpy as np
 from simfc import scenario as sc
 from simfc.network.base import Deliveries, MsgKind, Transmissions
 from simfc.network.registry import get
-from simfc.swarm import build_hierarchy, initial_positions
+from simfc.swarm import hierarchy_of, initial_positions
 
 PERIOD_S = 0.1
 TRAFFIC_S = 30.0
@@ -72,7 +72,7 @@ def _traffic(
 
 def _run(name: str, overrides: Sequence[str], seed: int) -> tuple[list[Any], dict[str, Any], int]:
     scenario = sc.load("line", list(overrides))
-    h = build_hierarchy(scenario.swarm, scenario.flocking, scenario.network.channel)
+    h = hierarchy_of(scenario)
     rng = np.random.default_rng(seed)
     pos0 = initial_positions(scenario.swarm, h, np.zeros(2), 0.0, scenario.flocking.r1_m, rng)
     net = get(name)(scenario, h, np.random.default_rng(seed + 100))
