@@ -128,6 +128,18 @@ CASES: list[tuple[str, str, list[str]]] = [
             *WINDY_MINUTE,
         ],
     ),
+    # receivers that cannot tell a bearing at the threat radius (15.8 m an axis): blind on
+    # 6 m, the start 2 sigma + r1 = 33.6 m apart
+    (
+        "size 60 circle, GNSS 10 m / 5 m, wind 6",
+        "circle",
+        [
+            "swarm.size=60",
+            "sensing.gnss.bias_sigma_m=10",
+            "sensing.gnss.noise_sigma_m=5",
+            *WINDY_MINUTE,
+        ],
+    ),
 ]
 POOR_GNSS = [
     "sensing.gnss.bias_sigma_m=20",

@@ -209,7 +209,8 @@ def test_the_start_is_laid_out_on_the_widened_threat_radius_where_it_fits(
 
 
 @pytest.mark.parametrize(
-    ("size", "bias", "noise"), [(200, 3.0, 1.0), (200, 5.0, 2.0), (60, 5.0, 2.0), (40, 1.5, 0.5)]
+    ("size", "bias", "noise"),
+    [(200, 3.0, 1.0), (200, 5.0, 2.0), (60, 5.0, 2.0), (40, 1.5, 0.5), (40, 10.0, 5.0)],
 )
 def test_swarm_size_alone_is_laid_out_on_the_radius_its_receivers_need(
     size: int, bias: float, noise: float
@@ -218,8 +219,11 @@ def test_swarm_size_alone_is_laid_out_on_the_radius_its_receivers_need(
     that same-layer UAVs start outside the widened threat radius by r1 (a 200-UAV circle with
     3 m / 1 m fixes had 2 collisions on the 6 m radius and a lattice 8 m apart, 0 on this
     one), every follower inside its envelope; r2 = 30 m with the default receivers too (its
-    shape once fell back to the scheme's 8 m)."""
+    shape once fell back to the scheme's 8 m). Blind receivers (10 m / 5 m: 15.8 m an axis of
+    a pair's offset) fly the scheme's 6 m radius but start 2 sigma + r1 = 33.6 m apart, where
+    their fixes still tell bearings."""
     from simfc import scenario as scn
+    from simfc.separation import start_radius
     from simfc.world import build_world, initial_state
 
     r2 = ["flocking.r2_m=30"] if bias == 1.5 else []
@@ -235,8 +239,11 @@ def test_swarm_size_alone_is_laid_out_on_the_radius_its_receivers_need(
     )
     w = build_world(s)
     pos = initial_state(w).pos
-    r1, wide = s.flocking.r1_m, threat_radius(s.flocking, s.sensing)
-    assert wide > threat_radius(s.flocking) and w.params.threat == wide
+    r1, wide = s.flocking.r1_m, start_radius(s.flocking, s.sensing)
+    sigma = np.sqrt(2.0 * (bias**2 + noise**2))
+    blind = 2.0 * sigma >= 70.0 / 3.0  # beyond the widening's cap: the scheme's radius
+    assert w.params.threat == (6.0 if blind else wide) == threat_radius(s.flocking, s.sensing)
+    assert wide == pytest.approx(2.0 * sigma if blind else 2.0 + 2.5 * sigma)
     assert _layer_gap(pos, w.hierarchy.layer) >= wide + r1 - 1e-6
     env = Envelope.of(r1, s.flocking.r2_m, wide)
     f, lead = w.hierarchy.pairs()
@@ -263,6 +270,15 @@ def test_receivers_too_poor_for_a_size_are_refused_in_one_line() -> None:
     assert "sensing.gnss" in text and "25.3 m apart" in text and "flocking.r2_m" in text
     # the same receivers with a shape given: flown (the start on the scheme's spacing)
     build_world(scn.load("circle", ["sensing.gnss.bias_sigma_m=7", "sensing.gnss.noise_sigma_m=3"]))
+    # blind receivers (10 m / 5 m) would start 33.6 m apart: 200 do not fit either
+    with pytest.raises(InputError) as err:
+        build_world(
+            scn.load(
+                "circle",
+                ["swarm.size=200", "sensing.gnss.bias_sigma_m=10", "sensing.gnss.noise_sigma_m=5"],
+            )
+        )
+    assert "33.6 m apart" in str(err.value) and "beyond 31.6 m" in str(err.value)
 
 
 @pytest.mark.parametrize(("shape", "r2"), [([12], 14.0), ([12], 16.0), ([6], 12.0), ([2], 10.0)])

@@ -79,6 +79,26 @@ def threat_radius(section: FlockingSection, sensing: SensingSection | None = Non
     return wide if BEARING_BLIND * sigma < wide else scheme
 
 
+def start_radius(section: FlockingSection, sensing: SensingSection | None = None) -> float:
+    """The radius a start formation keeps same-layer UAVs outside of (by r1 more): the threat
+    radius flown (:func:`threat_radius`), and for the layer scheme on fixes that cannot tell
+    a bearing there (:func:`bearings_trusted` false: receivers of 10 m and worse) at least
+    ``BEARING_BLIND`` sigmas, so that every pair starts where its fixes still tell its
+    bearing (``docs/model.md``, "the threat radius and the receivers")."""
+    r_t = threat_radius(section, sensing)
+    if (
+        sensing is None
+        or sensing.mode == "ideal"
+        or section.threat_scope != "layer"
+        or section.threat_radius_m is not None
+        or bearings_trusted(sensing, section)
+    ):
+        return r_t
+    from simfc.sensing import BEARING_BLIND, bearing_sigma_m
+
+    return max(r_t, BEARING_BLIND * bearing_sigma_m(sensing.gnss))
+
+
 def neighbor_ok(h: Hierarchy, neighbors: str, scope: str, i: IntArray, j: IntArray) -> BoolArray:
     """Pairs ``(i, j)`` that i may treat as neighbours.
 

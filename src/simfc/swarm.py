@@ -36,7 +36,7 @@ from simfc.scenario import (
     SensingSection,
     SwarmSection,
 )
-from simfc.separation import scheme_radius, threat_radius
+from simfc.separation import scheme_radius, start_radius, threat_radius
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -329,7 +329,7 @@ def _shape_for_size(
     s = sensing if sensing is not None else SensingSection()
     interleave = f.threat_scope == "layer" and c.channel_plan != "per-cluster"
     limit = c.per_layer_max_uavs if c.channel_plan == "auto" else 0
-    scheme, wide = threat_radius(f), threat_radius(f, s)
+    scheme, wide = threat_radius(f), start_radius(f, s)
 
     def shape_on(r_t: float) -> list[int]:
         env = Envelope.of(f.r1_m, f.r2_m, r_t)
@@ -350,8 +350,8 @@ def _shape_for_size(
                 "swarm.size",
                 f"{what}, with same-layer UAVs {wide + f.r1_m:.1f} m apart: sensing.gnss's "
                 f"errors ({sigma:.1f} m an axis of a pair's offset) tell a neighbour's bearing "
-                f"only beyond {BEARING_BLIND * sigma:.1f} m, so the threat radius is "
-                f"{wide:.1f} m (raise flocking.r2_m, better receivers, or give swarm.shape)",
+                f"only beyond {BEARING_BLIND * sigma:.1f} m (raise flocking.r2_m, better "
+                "receivers, or give swarm.shape)",
             ) from None
         return shape_on(scheme)
 

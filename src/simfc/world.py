@@ -23,7 +23,7 @@ from simfc.errors import InputError
 from simfc.limits import check_memory
 from simfc.rng import stream
 from simfc.scenario import Scenario
-from simfc.separation import threat_radius, vertical_room
+from simfc.separation import start_radius, threat_radius, vertical_room
 from simfc.swarm import Hierarchy, SwarmState, hierarchy_of, initial_positions, layer_altitudes
 
 FloatArray = NDArray[np.float64]
@@ -130,10 +130,11 @@ def initial_state(world: World) -> SwarmState:
         )
 
     # the UAVs start outside the threat radius the run flies with (world.params.threat,
-    # widened for the receivers' errors) where the formation holds it; else on the scheme's
-    # (the shape chosen from swarm.size is chosen to hold the widened one where some shape
+    # widened for the receivers' errors; for blind receivers, where their fixes still tell
+    # bearings: separation.start_radius) where the formation holds it; else on the scheme's
+    # (the shape chosen from swarm.size is chosen to hold the wider one where some shape
     # does, swarm.build_hierarchy)
-    scheme, wide = threat_radius(sc.flocking), world.params.threat
+    scheme, wide = threat_radius(sc.flocking), start_radius(sc.flocking, sc.sensing)
     try:
         pos = lay_out(wide)
     except InputError:

@@ -529,3 +529,23 @@ def test_two_layers_offsets_toward_each_other_stay_clear_of_r1_with_a_margin() -
         assert 10.0 - 2 * room >= 1.2 * r1 - 1e-9 or room == 0.0
     assert vertical_room(sc.FlockingSection(r1_m=5.0, r2_m=100.0), np.array([100.0])) == 7.5
     assert vertical_room(sc.FlockingSection(threat_scope="siblings"), layers) == 0.0
+
+
+def test_blind_receivers_start_where_their_fixes_tell_bearings() -> None:
+    """The start radius is the threat radius flown, but for the layer scheme on fixes blind
+    at it: 2 sigma (the paper's 20 m / 10 m fixes: 63.2 m)."""
+    from simfc.separation import start_radius, threat_radius
+
+    fl = sc.FlockingSection()
+    for bias, noise in [(1.5, 0.5), (3.0, 1.0), (7.0, 3.0)]:  # trusted: unchanged
+        sensing = SensingSection(gnss=GnssSection(bias_sigma_m=bias, noise_sigma_m=noise))
+        assert start_radius(fl, sensing) == threat_radius(fl, sensing)
+    for bias, noise in [(10.0, 5.0), (20.0, 10.0)]:
+        sensing = SensingSection(gnss=GnssSection(bias_sigma_m=bias, noise_sigma_m=noise))
+        two_sigma = 2.0 * np.sqrt(2.0 * (bias**2 + noise**2))
+        assert threat_radius(fl, sensing) == 6.0
+        assert start_radius(fl, sensing) == pytest.approx(two_sigma)
+        # exact fixes, the paper's scheme, a given radius: the threat radius
+        assert start_radius(fl, SensingSection(mode="ideal", gnss=sensing.gnss)) == 6.0
+        assert start_radius(sc.FlockingSection(threat_scope="siblings"), sensing) == 2.0
+        assert start_radius(sc.FlockingSection(threat_radius_m=9.0), sensing) == 9.0
