@@ -210,18 +210,19 @@ def test_the_start_is_laid_out_on_the_widened_threat_radius_where_it_fits(
 
 @pytest.mark.parametrize(
     ("size", "bias", "noise"),
-    [(200, 3.0, 1.0), (200, 5.0, 2.0), (60, 5.0, 2.0), (40, 1.5, 0.5), (40, 10.0, 5.0)],
+    [(200, 3.0, 1.0), (100, 5.0, 2.0), (30, 7.0, 3.0), (40, 1.5, 0.5), (40, 10.0, 5.0)],
 )
 def test_swarm_size_alone_is_laid_out_on_the_radius_its_receivers_need(
     size: int, bias: float, noise: float
 ) -> None:
     """``swarm.size`` alone with receivers poorer than the default: the shape is chosen so
-    that same-layer UAVs start outside the widened threat radius by r1 (a 200-UAV circle with
-    3 m / 1 m fixes had 2 collisions on the 6 m radius and a lattice 8 m apart, 0 on this
-    one), every follower inside its envelope; r2 = 30 m with the default receivers too (its
-    shape once fell back to the scheme's 8 m). Blind receivers (10 m / 5 m: 15.8 m an axis of
-    a pair's offset) fly the scheme's 6 m radius but start 2 sigma + r1 = 33.6 m apart, where
-    their fixes still tell bearings."""
+    that same-layer UAVs start outside the widened threat radius by r1, and by one sigma of a
+    pair's offset more where the widening is what lets the fixes tell bearings at all (a
+    200-UAV circle with 3 m / 1 m fixes had 2 collisions on the 6 m radius and a lattice 8 m
+    apart, 0 on this one), every follower inside its envelope; r2 = 30 m with the default
+    receivers too (its shape once fell back to the scheme's 8 m). Blind receivers (10 m / 5
+    m: 15.8 m an axis of a pair's offset) fly the scheme's 6 m radius but start 2 sigma + r1
+    = 33.6 m apart, where their fixes still tell bearings."""
     from simfc import scenario as scn
     from simfc.separation import start_radius
     from simfc.world import build_world, initial_state
@@ -242,8 +243,13 @@ def test_swarm_size_alone_is_laid_out_on_the_radius_its_receivers_need(
     r1, wide = s.flocking.r1_m, start_radius(s.flocking, s.sensing)
     sigma = np.sqrt(2.0 * (bias**2 + noise**2))
     blind = 2.0 * sigma >= 70.0 / 3.0  # beyond the widening's cap: the scheme's radius
-    assert w.params.threat == (6.0 if blind else wide) == threat_radius(s.flocking, s.sensing)
-    assert wide == pytest.approx(2.0 * sigma if blind else 2.0 + 2.5 * sigma)
+    widened = 6.0 <= 2.0 * sigma < 70.0 / 3.0  # widened for the fixes to tell bearings
+    r_t = 6.0 if blind else min(2.0 + 2.5 * sigma, 70.0 / 3.0)
+    assert w.params.threat == pytest.approx(r_t)
+    assert w.params.threat == threat_radius(s.flocking, s.sensing)
+    assert w.params.chase_radius == (6.0 if widened else 0.0)
+    expect = 2.0 * sigma if blind else r_t + sigma if widened else r_t
+    assert wide == pytest.approx(expect)
     assert _layer_gap(pos, w.hierarchy.layer) >= wide + r1 - 1e-6
     env = Envelope.of(r1, s.flocking.r2_m, wide)
     f, lead = w.hierarchy.pairs()
@@ -254,8 +260,9 @@ def test_swarm_size_alone_is_laid_out_on_the_radius_its_receivers_need(
 
 def test_receivers_too_poor_for_a_size_are_refused_in_one_line() -> None:
     """7 m / 3 m fixes (10.8 m an axis of a pair's offset) tell bearings only beyond 21.5 m:
-    200 UAVs 25.3 m apart do not fit in eight layers at r2 = 70 m. The scheme's 8 m lattice
-    would fly them into each other, so the size is refused, naming the receivers."""
+    200 UAVs 36.1 m apart (23.3 m radius, one sigma and r1) do not fit in eight layers at
+    r2 = 70 m. The scheme's 8 m lattice would fly them into each other, so the size is
+    refused, naming the receivers."""
     from simfc import scenario as scn
     from simfc.world import build_world
 
@@ -267,7 +274,7 @@ def test_receivers_too_poor_for_a_size_are_refused_in_one_line() -> None:
         build_world(s)
     text = str(err.value)
     assert err.value.field == "swarm.size" and "\n" not in text
-    assert "sensing.gnss" in text and "25.3 m apart" in text and "flocking.r2_m" in text
+    assert "sensing.gnss" in text and "36.1 m apart" in text and "flocking.r2_m" in text
     # the same receivers with a shape given: flown (the start on the scheme's spacing)
     build_world(scn.load("circle", ["sensing.gnss.bias_sigma_m=7", "sensing.gnss.noise_sigma_m=3"]))
     # blind receivers (10 m / 5 m) would start 33.6 m apart: 200 do not fit either

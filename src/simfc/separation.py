@@ -79,24 +79,50 @@ def threat_radius(section: FlockingSection, sensing: SensingSection | None = Non
     return wide if BEARING_BLIND * sigma < wide else scheme
 
 
+def widened_for_bearings(sensing: SensingSection | None, section: FlockingSection) -> bool:
+    """Is the layer scheme's threat radius widened past the scheme's own because the fixes
+    could not tell a bearing at it (``BEARING_BLIND`` sigmas at or beyond ``r1 + max(r1, 4
+    m)``: receivers between about 2 m / 1 m and 7 m / 3 m)? There the radius is mostly a
+    margin for the fixes' errors: the start keeps one sigma more (:func:`start_radius`) and
+    a follower outside its band may chase its leader closing on threats beyond the scheme's
+    radius (``FlockingParams.chase_radius``)."""
+    if (
+        sensing is None
+        or sensing.mode == "ideal"
+        or section.threat_scope != "layer"
+        or section.threat_radius_m is not None
+    ):
+        return False
+    from simfc.sensing import BEARING_BLIND, bearing_sigma_m
+
+    blind_at = BEARING_BLIND * bearing_sigma_m(sensing.gnss)
+    return scheme_radius(section.r1_m) <= blind_at < threat_radius(section, sensing)
+
+
 def start_radius(section: FlockingSection, sensing: SensingSection | None = None) -> float:
     """The radius a start formation keeps same-layer UAVs outside of (by r1 more): the threat
-    radius flown (:func:`threat_radius`), and for the layer scheme on fixes that cannot tell
-    a bearing there (:func:`bearings_trusted` false: receivers of 10 m and worse) at least
-    ``BEARING_BLIND`` sigmas, so that every pair starts where its fixes still tell its
-    bearing (``docs/model.md``, "the threat radius and the receivers")."""
+    radius flown (:func:`threat_radius`); one sigma of a pair's offset more where it is
+    widened for the fixes to tell bearings at all (:func:`widened_for_bearings`); and for the
+    layer scheme on fixes that cannot tell a bearing at it (:func:`bearings_trusted` false:
+    receivers of 10 m and worse) at least ``BEARING_BLIND`` sigmas, so that every pair starts
+    where its fixes still tell its bearing (``docs/model.md``, "the threat radius and the
+    receivers")."""
     r_t = threat_radius(section, sensing)
     if (
         sensing is None
         or sensing.mode == "ideal"
         or section.threat_scope != "layer"
         or section.threat_radius_m is not None
-        or bearings_trusted(sensing, section)
     ):
         return r_t
     from simfc.sensing import BEARING_BLIND, bearing_sigma_m
 
-    return max(r_t, BEARING_BLIND * bearing_sigma_m(sensing.gnss))
+    sigma = bearing_sigma_m(sensing.gnss)
+    if widened_for_bearings(sensing, section):
+        return r_t + sigma
+    if bearings_trusted(sensing, section):
+        return r_t
+    return max(r_t, BEARING_BLIND * sigma)
 
 
 def neighbor_ok(h: Hierarchy, neighbors: str, scope: str, i: IntArray, j: IntArray) -> BoolArray:

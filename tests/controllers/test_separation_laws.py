@@ -532,18 +532,29 @@ def test_two_layers_offsets_toward_each_other_stay_clear_of_r1_with_a_margin() -
 
 
 def test_blind_receivers_start_where_their_fixes_tell_bearings() -> None:
-    """The start radius is the threat radius flown, but for the layer scheme on fixes blind
-    at it: 2 sigma (the paper's 20 m / 10 m fixes: 63.2 m)."""
-    from simfc.separation import start_radius, threat_radius
+    """The start radius is the threat radius flown; one sigma more where it is widened for
+    the fixes to tell bearings at all; 2 sigma for the layer scheme on fixes blind at it (the
+    paper's 20 m / 10 m fixes: 63.2 m)."""
+    from simfc.separation import start_radius, threat_radius, widened_for_bearings
 
     fl = sc.FlockingSection()
-    for bias, noise in [(1.5, 0.5), (3.0, 1.0), (7.0, 3.0)]:  # trusted: unchanged
+    # the default receivers: the threat radius; receivers whose fixes tell bearings only on
+    # the widened radius: one sigma more
+    default = SensingSection()
+    assert start_radius(fl, default) == threat_radius(fl, default)
+    assert not widened_for_bearings(default, fl)
+    assert FlockingParams.from_section(fl, default).chase_radius == 0.0
+    for bias, noise in [(3.0, 1.0), (7.0, 3.0)]:
         sensing = SensingSection(gnss=GnssSection(bias_sigma_m=bias, noise_sigma_m=noise))
-        assert start_radius(fl, sensing) == threat_radius(fl, sensing)
+        sigma = np.sqrt(2.0 * (bias**2 + noise**2))
+        assert widened_for_bearings(sensing, fl)
+        assert start_radius(fl, sensing) == pytest.approx(threat_radius(fl, sensing) + sigma)
+        # a follower outside its band chases closing on threats beyond the scheme's 6 m
+        assert FlockingParams.from_section(fl, sensing).chase_radius == 6.0
     for bias, noise in [(10.0, 5.0), (20.0, 10.0)]:
         sensing = SensingSection(gnss=GnssSection(bias_sigma_m=bias, noise_sigma_m=noise))
         two_sigma = 2.0 * np.sqrt(2.0 * (bias**2 + noise**2))
-        assert threat_radius(fl, sensing) == 6.0
+        assert threat_radius(fl, sensing) == 6.0 and not widened_for_bearings(sensing, fl)
         assert start_radius(fl, sensing) == pytest.approx(two_sigma)
         # exact fixes, the paper's scheme, a given radius: the threat radius
         assert start_radius(fl, SensingSection(mode="ideal", gnss=sensing.gnss)) == 6.0

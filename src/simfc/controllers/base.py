@@ -53,6 +53,11 @@ class FlockingParams:
         band_pull: the gain of a quadratic well that pulls a follower back inside the outer
             ``BAND_PULL_SPAN`` of its band (:func:`simfc.controllers.simfc.follow_gradient`;
             0: none, the paper's; an option, off by default).
+        chase_radius: with ``chase_clear``, the follow term is cleared only of the threats
+            estimated closer than this (m; 0: every threat): the scheme's own radius where the
+            threat radius is widened for the fixes to tell bearings at all
+            (:func:`simfc.separation.widened_for_bearings`), so that the crowd of a wide
+            radius does not hold a follower outside its annulus.
     """
 
     r1: float
@@ -69,6 +74,7 @@ class FlockingParams:
     alt_gain: float = 1.0
     chase_clear: bool = False
     band_pull: float = 0.0
+    chase_radius: float = 0.0
 
     @property
     def band(self) -> tuple[float, float]:
@@ -85,7 +91,12 @@ class FlockingParams:
         cls, s: FlockingSection, sensing: SensingSection | None = None
     ) -> FlockingParams:
         from simfc.formation import Envelope
-        from simfc.separation import hold_when_hemmed, threat_radius
+        from simfc.separation import (
+            hold_when_hemmed,
+            scheme_radius,
+            threat_radius,
+            widened_for_bearings,
+        )
 
         layer = s.threat_scope == "layer"
         sensing = sensing or SensingSection()
@@ -103,6 +114,7 @@ class FlockingParams:
             band_out=env.outer if layer else 0.0,
             chase_clear=layer and hold_when_hemmed(sensing, s),
             band_pull=s.band_pull if layer else 0.0,
+            chase_radius=scheme_radius(s.r1_m) if widened_for_bearings(sensing, s) else 0.0,
         )
 
 

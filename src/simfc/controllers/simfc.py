@@ -321,7 +321,12 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
         # separation first: a UAV with a threat does not chase its leader meanwhile, or
         # (chase_clear) outside its band only in the directions that close on no threat
         if params.chase_clear:
-            v2 = clear_of_threats(v2, pi_t, off_t, every) if len(obs.pair_i) else v2.copy()
+            if not len(obs.pair_i):
+                v2 = v2.copy()
+            elif params.chase_radius > 0.0:  # only the threats nearer than it block the chase
+                v2 = clear_of_threats(v2, pi_t, off_t, norm_rows(off_t) < params.chase_radius)
+            else:
+                v2 = clear_of_threats(v2, pi_t, off_t, every)
         else:
             v2[np.any(v_sep != 0.0, axis=1)] = 0.0
         alpha, base = speed_limit_alpha(v2, vL + v_sep, params.v_max)
