@@ -259,6 +259,28 @@ def test_a_threatened_follower_beyond_its_band_chases_only_clear_of_its_threats(
     assert ahead[0, 0] < 0.0 and ahead[0, 1] == pytest.approx(0.0, abs=1e-12)
 
 
+def test_a_threat_beyond_the_chase_radius_does_not_stop_the_chase() -> None:
+    """3 m / 1 m fixes: the threat radius is widened to 13.2 m for them to tell bearings at
+    all, and only the threats within the scheme's 6 m (``chase_radius``) stop a follower
+    beyond its band from chasing its leader. A neighbour 10 m ahead of it, between it and its
+    leader: repelled, but the chase goes on; with every threat blocking the chase (the
+    default receivers' rule, ``chase_radius`` 0) the follower only backs away; a neighbour
+    5 m ahead stops the chase either way."""
+    sensing = SensingSection(gnss=GnssSection(bias_sigma_m=3.0, noise_sigma_m=1.0))
+    params = FlockingParams.from_section(sc.FlockingSection(), sensing)
+    assert params.chase_radius == 6.0 and params.threat == pytest.approx(13.18, abs=0.01)
+    assert FlockingParams.from_section(sc.FlockingSection(), SensingSection()).chase_radius == 0
+    obs = _far_follower([[-10.0, -1.0, 0.0]])
+    new = control(obs, params)
+    old = control(obs, replace(params, chase_radius=0.0))
+    assert old[0, 0] < 0.0  # the chase cleared: the repulsion backs it away
+    assert new[0, 0] > 0.0  # it moves on toward its leader
+    assert np.hypot(*new[0, :2]) <= params.v_max + 1e-9
+    assert new[0, 1] < 0.0 and old[0, 1] < 0.0  # the repulsion acts either way (along -y)
+    near = control(replace(obs, pair_offset=np.array([[-5.0, 0.0, 0.0]])), params)
+    assert near[0, 0] < 0.0
+
+
 def _poor() -> SensingSection:
     return SensingSection(gnss=GnssSection(bias_sigma_m=20.0, noise_sigma_m=10.0))
 

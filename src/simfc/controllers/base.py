@@ -54,10 +54,11 @@ class FlockingParams:
             ``BAND_PULL_SPAN`` of its band (:func:`simfc.controllers.simfc.follow_gradient`;
             0: none, the paper's; an option, off by default).
         chase_radius: with ``chase_clear``, the follow term is cleared only of the threats
-            estimated closer than this (m; 0: every threat): the scheme's own radius where the
-            threat radius is widened for the fixes to tell bearings at all
-            (:func:`simfc.separation.widened_for_bearings`), so that the crowd of a wide
-            radius does not hold a follower outside its annulus.
+            estimated closer than this now (m; 0: of every threat, also those the horizon
+            foresees): the scheme's own radius where the threat radius is widened for the
+            fixes to tell bearings at all (:func:`simfc.separation.widened_for_bearings`),
+            so that the crowd of a wide radius does not hold a follower outside its annulus;
+            the other threats are still repelled and their closing speed cancelled.
     """
 
     r1: float

@@ -323,7 +323,7 @@ def control(obs: Observation, params: FlockingParams) -> FloatArray:
         if params.chase_clear:
             if not len(obs.pair_i):
                 v2 = v2.copy()
-            elif params.chase_radius > 0.0:  # only the threats nearer than it block the chase
+            elif params.chase_radius > 0.0:  # only the threats that near now block the chase
                 v2 = clear_of_threats(v2, pi_t, off_t, norm_rows(off_t) < params.chase_radius)
             else:
                 v2 = clear_of_threats(v2, pi_t, off_t, every)
