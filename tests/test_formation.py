@@ -288,6 +288,25 @@ def test_receivers_too_poor_for_a_size_are_refused_in_one_line() -> None:
     assert "33.6 m apart" in str(err.value) and "beyond 31.6 m" in str(err.value)
 
 
+def test_a_shape_that_cannot_start_apart_for_its_receivers_is_refused_with_the_way_out() -> None:
+    """5 m / 2 m fixes widen the threat radius to 21 m for them to tell bearings at all; a
+    ``[5, 8]`` circle cannot start its followers 30.7 m apart, and flown on the wide radius
+    from the scheme's 8 m lattice it collided (2 runs of 3). Refused in one line that names
+    the way to fly it blind on 6 m; that way it starts 8 m apart and flies 6 m."""
+    from simfc import scenario as scn
+    from simfc.world import build_world, initial_state
+
+    sets = ["swarm.shape=[5,8]", "sensing.gnss.bias_sigma_m=5", "sensing.gnss.noise_sigma_m=2"]
+    with pytest.raises(InputError) as err:
+        initial_state(build_world(scn.load("circle", sets)))
+    text = str(err.value)
+    assert err.value.field == "swarm" and "\n" not in text
+    assert "30.7 m apart" in text and "flocking.threat_radius_m = 6" in text
+    w = build_world(scn.load("circle", [*sets, "flocking.threat_radius_m=6"]))
+    assert w.params.threat == 6.0 and not w.params.chase_clear
+    assert _layer_gap(initial_state(w).pos, w.hierarchy.layer) >= 8.0 - 1e-6
+
+
 @pytest.mark.parametrize(("shape", "r2"), [([12], 14.0), ([12], 16.0), ([6], 12.0), ([2], 10.0)])
 def test_a_tight_backbone_starts_outside_its_leaders_threat_radius(
     shape: list[int], r2: float

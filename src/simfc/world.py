@@ -23,7 +23,7 @@ from simfc.errors import InputError
 from simfc.limits import check_memory
 from simfc.rng import stream
 from simfc.scenario import Scenario
-from simfc.separation import start_radius, threat_radius, vertical_room
+from simfc.separation import start_radius, threat_radius, vertical_room, widened_for_bearings
 from simfc.swarm import Hierarchy, SwarmState, hierarchy_of, initial_positions, layer_altitudes
 
 FloatArray = NDArray[np.float64]
@@ -137,9 +137,23 @@ def initial_state(world: World) -> SwarmState:
     scheme, wide = threat_radius(sc.flocking), start_radius(sc.flocking, sc.sensing)
     try:
         pos = lay_out(wide)
-    except InputError:
+    except InputError as exc:
         if wide == scheme:
             raise
+        if widened_for_bearings(sc.sensing, sc.flocking):
+            # the wide radius flown from the scheme's lattice makes threats of every
+            # neighbour at once (a [5, 8] circle on 5 m / 2 m fixes: collisions in 2 runs of
+            # 3, none flown blind on 6 m): refused, with the way to fly it blind
+            from simfc.sensing import bearing_sigma_m
+
+            raise InputError(
+                exc.field,
+                f"{exc.reason}; sensing.gnss's errors ({bearing_sigma_m(sc.sensing.gnss):.1f} "
+                f"m an axis of a pair's offset) need same-layer UAVs {wide + sc.flocking.r1_m:.1f}"
+                f" m apart for the {world.params.threat:.1f} m threat radius (or set "
+                f"flocking.threat_radius_m = {scheme:g} to fly them blind on the scheme's "
+                "radius)",
+            ) from None
         pos = lay_out(scheme)
     n = world.hierarchy.n
     vel = np.zeros((n, 3))
