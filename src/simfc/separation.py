@@ -21,7 +21,7 @@ Functions here are used by the simulator (all rows) and by a field agent (its ow
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeGuard
 
 import numpy as np
 from numpy.typing import NDArray
@@ -79,6 +79,19 @@ def threat_radius(section: FlockingSection, sensing: SensingSection | None = Non
     return wide if BEARING_BLIND * sigma < wide else scheme
 
 
+def _layer_scheme_on_fixes(
+    sensing: SensingSection | None, section: FlockingSection
+) -> TypeGuard[SensingSection]:
+    """Does the layer scheme choose its own radius on GNSS fixes (realistic sensing, no
+    radius given)? Only then do the receivers' errors widen it or move the start."""
+    return (
+        sensing is not None
+        and sensing.mode != "ideal"
+        and section.threat_scope == "layer"
+        and section.threat_radius_m is None
+    )
+
+
 def widened_for_bearings(sensing: SensingSection | None, section: FlockingSection) -> bool:
     """Is the layer scheme's threat radius widened past the scheme's own because the fixes
     could not tell a bearing at it (``BEARING_BLIND`` sigmas at or beyond ``r1 + max(r1, 4
@@ -86,12 +99,7 @@ def widened_for_bearings(sensing: SensingSection | None, section: FlockingSectio
     margin for the fixes' errors: the start keeps one sigma more (:func:`start_radius`) and
     a follower outside its band may chase its leader closing on threats beyond the scheme's
     radius (``FlockingParams.chase_radius``)."""
-    if (
-        sensing is None
-        or sensing.mode == "ideal"
-        or section.threat_scope != "layer"
-        or section.threat_radius_m is not None
-    ):
+    if not _layer_scheme_on_fixes(sensing, section):
         return False
     from simfc.sensing import BEARING_BLIND, bearing_sigma_m
 
@@ -108,12 +116,7 @@ def start_radius(section: FlockingSection, sensing: SensingSection | None = None
     where its fixes still tell its bearing (``docs/model.md``, "the threat radius and the
     receivers")."""
     r_t = threat_radius(section, sensing)
-    if (
-        sensing is None
-        or sensing.mode == "ideal"
-        or section.threat_scope != "layer"
-        or section.threat_radius_m is not None
-    ):
+    if not _layer_scheme_on_fixes(sensing, section):
         return r_t
     from simfc.sensing import BEARING_BLIND, bearing_sigma_m
 

@@ -36,7 +36,7 @@ from simfc.scenario import (
     SensingSection,
     SwarmSection,
 )
-from simfc.separation import scheme_radius, start_radius, threat_radius
+from simfc.separation import start_radius, threat_radius
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -324,6 +324,7 @@ def _shape_for_size(
 ) -> list[int]:
     """:func:`build_hierarchy`'s shape for ``swarm.size`` alone."""
     assert section.size is not None
+    size = section.size
     f = flocking if flocking is not None else FlockingSection()
     c = channel if channel is not None else ChannelSection()
     s = sensing if sensing is not None else SensingSection()
@@ -333,8 +334,7 @@ def _shape_for_size(
 
     def shape_on(r_t: float) -> list[int]:
         env = Envelope.of(f.r1_m, f.r2_m, r_t)
-        assert section.size is not None
-        return auto_shape(section.size, env, section.layer_step_m, interleave, limit)
+        return auto_shape(size, env, section.layer_step_m, interleave, limit)
 
     if wide == scheme:
         return shape_on(scheme)
@@ -344,16 +344,17 @@ def _shape_for_size(
         from simfc.sensing import BEARING_BLIND, bearing_sigma_m
 
         sigma = bearing_sigma_m(s.gnss)
-        if f.threat_radius_m is None and BEARING_BLIND * sigma >= scheme_radius(f.r1_m):
-            what = exc.reason.split(" (raise")[0]
-            raise InputError(
-                "swarm.size",
-                f"{what}, with same-layer UAVs {wide + f.r1_m:.1f} m apart: sensing.gnss's "
-                f"errors ({sigma:.1f} m an axis of a pair's offset) tell a neighbour's bearing "
-                f"only beyond {BEARING_BLIND * sigma:.1f} m (raise flocking.r2_m, better "
-                "receivers, or give swarm.shape)",
-            ) from None
-        return shape_on(scheme)
+        # (wide differs from scheme only for the layer scheme on fixes, no radius given)
+        if BEARING_BLIND * sigma < scheme:
+            return shape_on(scheme)  # the fixes tell bearings at the scheme's radius
+        what = exc.reason.split(" (raise")[0]
+        raise InputError(
+            "swarm.size",
+            f"{what}, with same-layer UAVs {wide + f.r1_m:.1f} m apart: sensing.gnss's "
+            f"errors ({sigma:.1f} m an axis of a pair's offset) tell a neighbour's bearing "
+            f"only beyond {BEARING_BLIND * sigma:.1f} m (raise flocking.r2_m, better "
+            "receivers, or give swarm.shape)",
+        ) from None
 
 
 def build_hierarchy(
