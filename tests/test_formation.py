@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -260,24 +262,24 @@ def test_swarm_size_alone_is_laid_out_on_the_radius_its_receivers_need(
 
 def test_receivers_too_poor_for_a_size_are_refused_in_one_line() -> None:
     """7 m / 3 m fixes (10.8 m an axis of a pair's offset) tell bearings only beyond 21.5 m:
-    200 UAVs 36.1 m apart (23.3 m radius, one sigma and r1) do not fit in eight layers at
-    r2 = 70 m. The scheme's 8 m lattice would fly them into each other, so the size is
-    refused, naming the receivers."""
+    200 UAVs 36.1 m apart (23.3 m radius, one sigma and r1) fit in eight layers at r2 = 70 m
+    only spread (the compact packing has room for fewer), 600 not even spread within the
+    channel's bound: refused, naming the receivers (the scheme's 8 m lattice would fly them
+    into each other). Blind receivers (10 m / 5 m) would start 33.6 m apart and are not
+    spread (200 of them spread collided 9-17 times a minute): refused."""
     from simfc import scenario as scn
-    from simfc.world import build_world
+    from simfc.world import build_world, initial_state
 
-    s = scn.load(
-        "circle",
-        ["swarm.size=200", "sensing.gnss.bias_sigma_m=7", "sensing.gnss.noise_sigma_m=3"],
-    )
+    poor = ["sensing.gnss.bias_sigma_m=7", "sensing.gnss.noise_sigma_m=3"]
+    w = build_world(scn.load("circle", ["swarm.size=200", *poor]))
+    assert _layer_gap(initial_state(w).pos, w.hierarchy.layer) >= 36.1 - 0.05
     with pytest.raises(InputError) as err:
-        build_world(s)
+        build_world(scn.load("circle", ["swarm.size=600", *poor]))
     text = str(err.value)
     assert err.value.field == "swarm.size" and "\n" not in text
     assert "sensing.gnss" in text and "36.1 m apart" in text and "flocking.r2_m" in text
     # the same receivers with a shape given: flown (the start on the scheme's spacing)
-    build_world(scn.load("circle", ["sensing.gnss.bias_sigma_m=7", "sensing.gnss.noise_sigma_m=3"]))
-    # blind receivers (10 m / 5 m) would start 33.6 m apart: 200 do not fit either
+    build_world(scn.load("circle", poor))
     with pytest.raises(InputError) as err:
         build_world(
             scn.load(
@@ -290,13 +292,17 @@ def test_receivers_too_poor_for_a_size_are_refused_in_one_line() -> None:
 
 def test_a_shape_that_cannot_start_apart_for_its_receivers_is_refused_with_the_way_out() -> None:
     """5 m / 2 m fixes widen the threat radius to 21 m for them to tell bearings at all; a
-    ``[5, 8]`` circle cannot start its followers 30.7 m apart, and flown on the wide radius
-    from the scheme's 8 m lattice it collided (2 runs of 3). Refused in one line that names
-    the way to fly it blind on 6 m; that way it starts 8 m apart and flies 6 m."""
+    ``[5, 8]`` circle starts its followers 30.7 m apart only with its layer spread (flown on
+    the wide radius from the scheme's 8 m lattice it collided, 2 runs of 3; spread, 0 in 3);
+    ``[8, 8]`` cannot even spread: refused in one line that names the way to fly it blind
+    on 6 m; that way it starts 8 m apart and flies 6 m."""
     from simfc import scenario as scn
     from simfc.world import build_world, initial_state
 
-    sets = ["swarm.shape=[5,8]", "sensing.gnss.bias_sigma_m=5", "sensing.gnss.noise_sigma_m=2"]
+    poor = ["sensing.gnss.bias_sigma_m=5", "sensing.gnss.noise_sigma_m=2"]
+    w = build_world(scn.load("circle", ["swarm.shape=[5,8]", *poor]))
+    assert _layer_gap(initial_state(w).pos, w.hierarchy.layer) >= 30.7 - 0.05
+    sets = ["swarm.shape=[8,8]", *poor]
     with pytest.raises(InputError) as err:
         initial_state(build_world(scn.load("circle", sets)))
     text = str(err.value)
@@ -319,3 +325,120 @@ def test_a_tight_backbone_starts_outside_its_leaders_threat_radius(
         check_formation(SwarmSection(shape=shape), FlockingSection(r2_m=r2))
     except InputError as exc:
         assert exc.field == "swarm" and "r2_m" in str(exc) and "\n" not in str(exc)
+
+
+def _check_spread(par: np.ndarray, lay: np.ndarray, z: np.ndarray, env: Envelope, xy) -> None:
+    """Every follower inside ``[inner, outer]`` of its leader in 3-D, no two UAVs of one layer
+    closer than ``min_gap`` (a k-d tree: the layouts are large)."""
+    from scipy.spatial import cKDTree
+
+    f = np.flatnonzero(par >= 0)
+    if len(f) == 0:
+        return
+    d = np.sqrt(np.sum((xy[f] - xy[par[f]]) ** 2, axis=1) + (z[f] - z[par[f]]) ** 2)
+    assert d.min() >= env.inner - 1e-6 and d.max() <= env.outer + 1e-6
+    for k in np.unique(lay):
+        p = xy[lay == k]
+        assert len(cKDTree(p).query_pairs(env.min_gap - 1e-6)) == 0
+
+
+@given(
+    shape=st.lists(st.integers(1, 6), min_size=1, max_size=5),
+    cut=st.floats(0.3, 1.0),
+    r1=st.floats(1.0, 10.0),
+    r2=st.floats(30.0, 100.0),
+)
+def test_spread_layers_are_inside_the_annulus_and_apart(
+    shape: list[int], cut: float, r1: float, r2: float
+) -> None:
+    """The spread layout (the layout of trees too big for the greedy packing), over generated
+    shapes, cuts and radii: a valid start formation, or one line naming the parameters."""
+    from simfc.formation import spread_positions
+    from simfc.swarm import _balanced_cut, _tree
+
+    step = max(10.0, 3 * r1)
+    full = _tree(shape, 10**9, step)[1]
+    size = max(1, round(cut * len(full)))
+    _, par, lay, z, ids = _tree(shape, size, step, _balanced_cut)
+    env = Envelope.of(r1, r2, r1 + max(r1, 4.0))
+    try:
+        xy = spread_positions(par, lay, z, 0, env, ids)
+    except InputError as exc:
+        assert exc.field == "swarm" and "r2_m" in str(exc) and "\n" not in str(exc)
+        return
+    assert xy.shape == (size, 2) and np.all(xy[0] == 0.0)
+    _check_spread(par, lay, z, env, xy)
+
+
+def test_the_balanced_cut_shares_the_last_layer_over_every_leader() -> None:
+    """``[3, 4, 5]`` cut to 40 UAVs: the 3 + 12 of the full layers, and the 25 of the last
+    shared over its 12 leaders, two or three each (the plain cut gives the first five all
+    theirs and the other seven none), every kept UAV's leader kept."""
+    from simfc.swarm import _balanced_cut, _cut, _from_shape
+
+    tree = _from_shape([3, 4, 5])
+    for cut, spread in ((_balanced_cut, {2, 3}), (_cut, {0, 5})):
+        ids, parent, layer = cut(*tree, 40)
+        par, lay = np.asarray(parent), np.asarray(layer)
+        assert len(ids) == len(set(ids)) == 40
+        assert np.bincount(lay)[1:].tolist() == [3, 12, 25]
+        assert np.all(par[1:] < np.arange(1, 40)) and par[0] == -1  # leaders first
+        per_leader = np.bincount(par[lay == 3], minlength=40)[lay == 2]
+        assert set(per_leader.tolist()) == spread
+        # the kept followers are each leader's first ones (their ids' last digit from 1 up)
+        assert all(int(ids[i][-1]) <= int(per_leader.max()) for i in np.flatnonzero(lay == 3))
+
+
+def test_spread_layers_hold_a_tree_the_greedy_packing_refuses() -> None:
+    """``[4, 3, 3, 3, 3, 3, 3, 3]`` cut to 10^4 UAVs at r2 = 70 m: the greedy packing puts
+    the upper layers round the root and runs out of room; spread, each layer reaches a
+    leader's annulus beyond the one above (the last over 400 m out) and the whole tree lays
+    out as a valid start formation."""
+    from simfc.formation import greedy_positions, interleaved_positions
+    from simfc.swarm import _balanced_cut, _tree
+
+    _, par, lay, z, ids = _tree([4, 3, 3, 3, 3, 3, 3, 3], 10_000, 10.0, _balanced_cut)
+    env = Envelope.of(2.0, 70.0, 6.0)
+    with pytest.raises(InputError):
+        greedy_positions(par, lay, z, 0, env, ids)
+    xy = interleaved_positions(par, lay, z, 0, env, ids, spread=True)
+    _check_spread(par, lay, z, env, xy)
+    radius = [float(np.hypot(*xy[lay == k].T).max()) for k in range(1, 9)]
+    assert all(b - a > 0.5 * env.outer for a, b in itertools.pairwise(radius[1:]))
+    assert radius[-1] > 400.0
+
+
+def test_without_a_channel_bound_a_size_alone_spreads_where_the_greedy_packing_cannot() -> None:
+    """With the channel's bound raised (``per_layer_max_uavs``, for the ideal network, which
+    carries any load) 2,000 and 10,000 UAVs alone get a hierarchy whose layers spread, one
+    channel a layer, and a valid start formation; at the default bound the same sizes are
+    refused, naming the bound and the way to raise it."""
+    from simfc import scenario as scn
+    from simfc.network.topology import RadioTopology, plan_of
+    from simfc.world import build_world, initial_state
+
+    for n in (2000, 10_000):
+        with pytest.raises(InputError) as err:
+            build_world(scn.load("line", [f"swarm.size={n}", "network.backend=ideal"]))
+        text = str(err.value)
+        assert "per_layer_max_uavs" in text and "network.backend = ideal" in text
+        s = scn.load(
+            "line",
+            [f"swarm.size={n}", "network.backend=ideal", f"network.channel.per_layer_max_uavs={n}"],
+        )
+        w = build_world(s)
+        h = w.hierarchy
+        assert h.n == n and int(np.sum(h.parent < 0)) == 1
+        assert np.bincount(h.layer)[2:].max() > ChannelSection().per_layer_max_uavs
+        assert plan_of(s.network.channel, h) == "per-layer"
+        topo = RadioTopology.build(h, s.network.channel)
+        leads = topo.ap_channel >= 0
+        # every layer's APs on one channel: a layer's UAVs hear each other
+        for k in np.unique(h.layer[leads]):
+            assert len(np.unique(topo.ap_channel[leads & (h.layer == k)])) == 1
+        pos = initial_state(w).pos
+        env = Envelope.of(s.flocking.r1_m, s.flocking.r2_m, w.params.threat)
+        _check_spread(h.parent, h.layer, pos[:, 2], env, pos[:, :2])
+        # the partial last layer shared out: every leader above it leads some of it
+        above = np.flatnonzero(h.layer == h.depth - 1)
+        assert np.all(np.bincount(h.parent[h.layer == h.depth], minlength=h.n)[above] >= 1)

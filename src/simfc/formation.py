@@ -23,6 +23,7 @@ O(k) per leader with k children.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -234,6 +235,7 @@ def interleaved_positions(
     root: int,
     env: Envelope,
     ids: tuple[str, ...],
+    spread: bool = False,
 ) -> FloatArray:
     """Horizontal positions ``(n, 2)`` (root at the origin, unrotated) when clusters must
     share ground: each layer is a hexagonal lattice of spacing ``min_gap``, and every leader,
@@ -242,8 +244,29 @@ def interleaved_positions(
     clusters (``threat_scope = "layer"``); every follower is still inside ``[a, b]`` of its
     leader and no two UAVs of one layer are closer than ``min_gap``.
 
-    The assignment is greedy (breadth-first, each leader's followers at once): it may refuse
-    a tree that a better packing could hold.
+    The assignment is greedy (breadth-first, each leader's followers at once,
+    :func:`greedy_positions`); with ``spread``, the layers are spread over the ground their
+    leaders reach instead (:func:`spread_positions`: for trees whose deep layers the greedy
+    packing leaves too little room, the upper layers packed round the root).
+
+    Raises:
+        InputError: when some follower finds no place inside its leader's annulus.
+    """
+    lay_out = spread_positions if spread else greedy_positions
+    return lay_out(parent, layer, z, root, env, ids)
+
+
+def greedy_positions(
+    parent: IntArray,
+    layer: IntArray,
+    z: FloatArray,
+    root: int,
+    env: Envelope,
+    ids: tuple[str, ...],
+) -> FloatArray:
+    """:func:`interleaved_positions`' greedy lattice packing (every leader, breadth-first,
+    takes the free points of its layer's ``min_gap`` lattice nearest a point part-way out from
+    it): compact, and the layout of every swarm it holds.
 
     Raises:
         InputError: when a leader finds too few free points inside its annulus.
@@ -303,3 +326,153 @@ def interleaved_positions(
             xy[group] = pts[take]
             free[lay][take] = False
     return xy
+
+
+SPREAD_SLACK = 1.05  # lattice points per follower on the ground a spread layer can reach
+SPREAD_SHRINK = 0.9  # the lattice spacing's step down when a layer's followers do not all fit
+
+
+def spread_positions(
+    parent: IntArray,
+    layer: IntArray,
+    z: FloatArray,
+    root: int,
+    env: Envelope,
+    ids: tuple[str, ...],
+) -> FloatArray:
+    """Horizontal positions ``(n, 2)`` of interleaved clusters whose layers are spread over
+    all the ground their leaders reach: for trees too big for :func:`greedy_positions`.
+
+    Layer by layer from the top (within a layer, the followers of its own leaders after
+    them), a layer's followers take points of a hexagonal lattice laid over the union of
+    their leaders' annuli: the coarsest lattice (spacing at least ``min_gap``) with about
+    ``SPREAD_SLACK`` reachable points per follower, so that the layer covers that ground
+    evenly and the next layer reaches up to a leader's annulus beyond it (the greedy packing
+    gains a few metres a layer). Each follower gets a point inside its own leader's annulus
+    and no two the same point: a maximum flow from the leaders (capacity: their followers in
+    the layer) to the points (capacity one), :func:`scipy.sparse.csgraph.maximum_flow`. Where
+    the flow falls short the lattice is refined by ``SPREAD_SHRINK``, down to ``min_gap``.
+
+    Raises:
+        InputError: when even the ``min_gap`` lattice leaves some follower without a point.
+    """
+    n = len(parent)
+    g = env.min_gap
+    xy = np.zeros((n, 2))
+    placed = np.zeros(n, dtype=bool)
+    placed[root] = True
+    for lay in np.unique(layer).tolist():
+        while True:
+            # the layer's followers whose leaders have places (a layer's own leaders first)
+            kids = np.flatnonzero((layer == lay) & ~placed & (parent >= 0))
+            kids = kids[placed[parent[kids]]]
+            if len(kids) == 0:
+                break
+            leads, first, slot = np.unique(parent[kids], return_index=True, return_inverse=True)
+            dz = np.abs(z[kids[first]] - z[leads])
+            inner = np.sqrt(np.maximum(env.inner**2 - dz**2, 0.0))
+            outer = np.sqrt(np.maximum(env.outer**2 - dz**2, 0.0))
+            cap = np.bincount(slot, minlength=len(leads))
+            others = xy[placed & (layer == lay)]
+            spacing, done = _spread_spacing(xy[leads], inner, outer, g, others, len(kids)), False
+            while not done:
+                pts, lead_e, pt_e = _reach_edges(xy[leads], inner, outer, spacing, g, others)
+                got, take = _flow(cap, lead_e, pt_e, len(pts))
+                if got == len(kids):
+                    # each leader's points to its followers, in index order
+                    by_lead = np.argsort(slot, kind="stable")
+                    xy[kids[by_lead]] = pts[take]
+                    placed[kids] = True
+                    done = True
+                elif spacing <= g:
+                    raise InputError(
+                        "swarm",
+                        f"the start formation does not fit: the {len(kids)} followers in "
+                        f"layer {lay} of {len(leads)} leaders find room for {got} inside "
+                        f"their leaders' [r1, r2], {g:.1f} m apart (raise flocking.r2_m, "
+                        "lower flocking.r1_m, or give fewer followers per leader or more "
+                        "layers)",
+                    )
+                else:
+                    spacing = max(g, spacing * SPREAD_SHRINK)
+    return xy
+
+
+def _lattice(lo: FloatArray, hi: FloatArray, spacing: float) -> FloatArray:
+    """The points of the hexagonal lattice of ``spacing`` (a point at the origin) within the
+    box ``[lo, hi]``."""
+    row_h = spacing * math.sqrt(3.0) / 2.0
+    j = np.arange(math.floor(lo[1] / row_h), math.ceil(hi[1] / row_h) + 1)
+    i = np.arange(math.floor(lo[0] / spacing) - 1, math.ceil(hi[0] / spacing) + 1)
+    a, b = np.meshgrid(i, j, indexing="ij")
+    return np.column_stack([(a + 0.5 * (b % 2)).ravel() * spacing, (b * row_h).ravel()])
+
+
+def _reach_edges(
+    lead_xy: FloatArray,
+    inner: FloatArray,
+    outer: FloatArray,
+    spacing: float,
+    g: float,
+    others: FloatArray,
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """The lattice of ``spacing`` over the leaders' annuli, less its points within ``g`` of a
+    UAV in ``others``, and the pairs (leader, point) with the point inside the leader's
+    annulus: ``(points, leader of each pair, point of each pair)``; only points some leader
+    reaches are kept."""
+    from scipy.spatial import cKDTree
+
+    pts = _lattice(
+        (lead_xy - outer[:, None]).min(axis=0), (lead_xy + outer[:, None]).max(axis=0), spacing
+    )
+    if len(others):
+        pts = pts[np.isinf(cKDTree(others).query(pts, distance_upper_bound=g - 1e-9)[0])]
+    if len(pts) == 0:
+        return pts, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    hits = cKDTree(pts).query_ball_point(lead_xy, outer + 1e-9)
+    counts = np.fromiter((len(h) for h in hits), dtype=np.int64, count=len(hits))
+    lead_e = np.repeat(np.arange(len(lead_xy), dtype=np.int64), counts)
+    pt_e = np.fromiter(itertools.chain.from_iterable(hits), dtype=np.int64, count=int(counts.sum()))
+    d = np.hypot(*(pts[pt_e] - lead_xy[lead_e]).T)
+    keep = d >= inner[lead_e] - 1e-9
+    lead_e, pt_e = lead_e[keep], pt_e[keep]
+    used, pt_e = np.unique(pt_e, return_inverse=True)
+    return pts[used], lead_e, pt_e.astype(np.int64)
+
+
+def _spread_spacing(
+    lead_xy: FloatArray,
+    inner: FloatArray,
+    outer: FloatArray,
+    g: float,
+    others: FloatArray,
+    followers: int,
+) -> float:
+    """The lattice spacing with about ``SPREAD_SLACK`` reachable points per follower (from the
+    points the ``g`` lattice offers: their count goes as the inverse square of the spacing),
+    at least ``g``."""
+    reach = len(_reach_edges(lead_xy, inner, outer, g, g, others)[0])
+    return g * max(1.0, math.sqrt(reach / (SPREAD_SLACK * followers)))
+
+
+def _flow(cap: IntArray, lead_e: IntArray, pt_e: IntArray, n_pts: int) -> tuple[int, IntArray]:
+    """A maximum assignment of points to the leaders' followers (leader ``l`` takes up to
+    ``cap[l]`` points, each point one follower, only along the pairs ``(lead_e, pt_e)``):
+    ``(followers placed, the points taken, grouped by leader in leader order)``."""
+    from scipy.sparse import csr_array
+    from scipy.sparse.csgraph import maximum_flow
+
+    n_l = len(cap)
+    src, sink = 0, n_l + n_pts + 1
+    rows = np.concatenate([np.zeros(n_l, dtype=np.int64), 1 + lead_e, 1 + n_l + np.arange(n_pts)])
+    cols = np.concatenate([1 + np.arange(n_l), 1 + n_l + pt_e, np.full(n_pts, sink)])
+    caps = np.concatenate([cap, np.ones(len(lead_e) + n_pts, dtype=np.int64)]).astype(np.int32)
+    graph = csr_array((caps, (rows, cols)), shape=(sink + 1, sink + 1))
+    res = maximum_flow(graph, src, sink, method="dinic")
+    flow = res.flow.tocoo()
+    on = (
+        (flow.data > 0) & (flow.row >= 1) & (flow.row <= n_l) & (flow.col > n_l) & (flow.col < sink)
+    )
+    lead_of, pt_of = flow.row[on] - 1, flow.col[on] - 1 - n_l
+    order = np.lexsort((pt_of, lead_of))
+    return int(res.flow_value), pt_of[order].astype(np.int64)

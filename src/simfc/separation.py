@@ -128,6 +128,18 @@ def start_radius(section: FlockingSection, sensing: SensingSection | None = None
     return max(r_t, BEARING_BLIND * sigma)
 
 
+def may_spread(sensing: SensingSection | None, section: FlockingSection) -> bool:
+    """May a start formation spread its interleaved layers over the ground their leaders
+    reach (:func:`simfc.formation.spread_positions`, where the compact packing has no room)?
+    Not for the layer scheme on fixes that cannot tell a bearing at the threat radius
+    (:func:`bearings_trusted` false: receivers of 10 m and worse): spread, 200 such UAVs on a
+    circle collided 9-17 times in 60 s and 400 of them 42-67 times, so those sizes stay
+    refused, as they were when no layout held them."""
+    if section.threat_scope != "layer":
+        return False
+    return not _layer_scheme_on_fixes(sensing, section) or bearings_trusted(sensing, section)
+
+
 def neighbor_ok(h: Hierarchy, neighbors: str, scope: str, i: IntArray, j: IntArray) -> BoolArray:
     """Pairs ``(i, j)`` that i may treat as neighbours.
 

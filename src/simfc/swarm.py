@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,9 +25,11 @@ from simfc.errors import InputError
 from simfc.formation import (
     DoesNotFitError,
     Envelope,
+    greedy_positions,
     interleaved_positions,
     layout,
     min_layer_gap,
+    spread_positions,
     tree_offsets,
 )
 from simfc.scenario import (
@@ -36,7 +39,7 @@ from simfc.scenario import (
     SensingSection,
     SwarmSection,
 )
-from simfc.separation import start_radius, threat_radius
+from simfc.separation import may_spread, start_radius, threat_radius
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -209,14 +212,23 @@ MAX_DEPTH = 8
 
 
 def auto_shape(
-    size: int, env: Envelope, layer_step_m: float, interleave: bool, max_layer_uavs: int = 0
-) -> list[int]:
-    """A hierarchy for ``size`` UAVs, as a shape whose tree is cut to ``size``.
+    size: int,
+    env: Envelope,
+    layer_step_m: float,
+    interleave: bool,
+    max_layer_uavs: int = 0,
+    spread: bool = True,
+) -> tuple[list[int], bool]:
+    """A hierarchy for ``size`` UAVs, as a shape whose tree is cut to ``size``, and whether
+    its layers are spread (the tree then cut by :func:`_balanced_cut`, else :func:`_cut`).
 
     For each depth from 2 up, the most even shape (backbone and followers per leader, at most
     ``MAX_BRANCHING + 1`` and ``MAX_BRANCHING``); the first such
     shape whose start formation fits with clusters apart wins, else (``interleave``, the layer
-    separation scheme) the first that fits with clusters interleaved (:mod:`simfc.formation`).
+    separation scheme) the first that fits with clusters interleaved on the greedy lattice
+    packing, else (``spread``) the first whose layers spread over the ground their leaders
+    reach (:func:`simfc.formation.spread_positions`, the last layer shared out over the
+    leaders).
 
     Raises:
         InputError: when no such shape of at most ``MAX_DEPTH`` layers fits.
@@ -239,7 +251,7 @@ def auto_shape(
             tree_offsets(par, z, 0, np.zeros(len(par)), env)
         except DoesNotFitError:
             continue
-        return shape
+        return shape, False
     if interleave:
         # where no even shape keeps every layer's channel within its bound, the tapered ones
         tapered = (
@@ -247,19 +259,30 @@ def auto_shape(
             if max_layer_uavs
             else ()
         )
-        for shape, par, lay, z, ids_ in itertools.chain(trees, tapered):
-            # interleaved clusters must hear each other: one channel per layer, so no layer
-            # below the backbone may hold more UAVs than one channel carries (0: no limit)
-            if max_layer_uavs and np.bincount(lay)[2:].max(initial=0) > max_layer_uavs:
-                continue
+        # interleaved clusters must hear each other: one channel per layer, so no layer
+        # below the backbone may hold more UAVs than one channel carries (0: no limit)
+        within = [
+            t
+            for t in itertools.chain(trees, tapered)
+            if not max_layer_uavs or np.bincount(t[2])[2:].max(initial=0) <= max_layer_uavs
+        ]
+        for shape, par, lay, z, ids_ in within:
             try:
-                interleaved_positions(par, lay, z, 0, env, ids_)
+                greedy_positions(par, lay, z, 0, env, ids_)
             except InputError:
                 continue
-            return shape
+            return shape, False
+        for shape, *_ in within if spread else ():
+            _, par, lay, z, ids_ = _tree(shape, size, layer_step_m, _balanced_cut)
+            try:
+                spread_positions(par, lay, z, 0, env, ids_)
+            except InputError:
+                continue
+            return shape, True
     shared = (
         f", with interleaved clusters at most {max_layer_uavs} UAVs per layer (the channel a "
-        "layer shares: network.channel.per_layer_max_uavs)"
+        "layer shares: network.channel.per_layer_max_uavs, which network.backend = ideal, "
+        "carrying any load, may raise)"
         if interleave and max_layer_uavs
         else ""
     )
@@ -271,12 +294,15 @@ def auto_shape(
     )
 
 
+Cut = Callable[[list[str], list[int], list[int], int], tuple[list[str], list[int], list[int]]]
+
+
 def _tree(
-    shape: list[int], size: int, layer_step_m: float
+    shape: list[int], size: int, layer_step_m: float, cut: Cut | None = None
 ) -> tuple[list[int], IntArray, IntArray, FloatArray, tuple[str, ...]]:
-    """A shape's tree cut to ``size``: ``(shape, parent, layer, z, ids)``, each layer
-    ``layer_step_m`` below the one above."""
-    ids, parent, layer = _cut(*_from_shape(shape), size)
+    """A shape's tree cut to ``size`` (by ``cut``, :func:`_cut` by default): ``(shape,
+    parent, layer, z, ids)``, each layer ``layer_step_m`` below the one above."""
+    ids, parent, layer = (cut or _cut)(*_from_shape(shape), size)
     par, lay = np.asarray(parent, dtype=np.int64), np.asarray(layer, dtype=np.int64)
     z = (-layer_step_m * (lay - 1.0)).astype(np.float64)
     return shape, par, lay, z, tuple(ids)
@@ -308,6 +334,36 @@ def _tapered_shapes(size: int, max_layer_uavs: int) -> list[list[int]]:
     return out
 
 
+def _balanced_cut(
+    ids: list[str], parent: list[int], layer: list[int], size: int
+) -> tuple[list[str], list[int], list[int]]:
+    """A shape's tree cut to ``size`` with the last, partial layer shared out over every
+    leader of the layer above (first followers first, then second ones, ...), not given to
+    the first leaders in full (:func:`_cut`): a spread layout's last layer then covers all
+    the ground below the one above, not one side of it
+    (:func:`simfc.formation.spread_positions`)."""
+    if size >= len(ids):
+        return ids, parent, layer
+    lay = np.asarray(layer, dtype=np.int64)
+    par = np.asarray(parent, dtype=np.int64)
+    last = int(lay[size - 1])
+    before = int(np.sum(lay < last))
+    in_last = np.flatnonzero(lay == last)
+    # the rank of each among its siblings (a leader's followers are consecutive ids)
+    lead = par[in_last]
+    start = np.flatnonzero(np.r_[True, lead[1:] != lead[:-1]])
+    rank = np.arange(len(in_last)) - np.repeat(start, np.diff(np.r_[start, len(in_last)]))
+    keep_last = np.sort(in_last[np.lexsort((in_last, rank))[: size - before]])
+    keep = np.concatenate([np.arange(before), keep_last])
+    new_index = np.full(len(ids), -1, dtype=np.int64)
+    new_index[keep] = np.arange(len(keep))
+    return (
+        [ids[i] for i in keep.tolist()],
+        [int(new_index[par[i]]) if par[i] >= 0 else -1 for i in keep.tolist()],
+        [int(lay[i]) for i in keep.tolist()],
+    )
+
+
 def _cut(
     ids: list[str], parent: list[int], layer: list[int], size: int
 ) -> tuple[list[str], list[int], list[int]]:
@@ -321,8 +377,10 @@ def _shape_for_size(
     flocking: FlockingSection | None,
     channel: ChannelSection | None,
     sensing: SensingSection | None,
-) -> list[int]:
-    """:func:`build_hierarchy`'s shape for ``swarm.size`` alone."""
+) -> tuple[list[int], bool]:
+    """:func:`build_hierarchy`'s shape for ``swarm.size`` alone, and whether it is spread
+    (:func:`auto_shape`)."""
+
     assert section.size is not None
     size = section.size
     f = flocking if flocking is not None else FlockingSection()
@@ -331,10 +389,11 @@ def _shape_for_size(
     interleave = f.threat_scope == "layer" and c.channel_plan != "per-cluster"
     limit = c.per_layer_max_uavs if c.channel_plan == "auto" else 0
     scheme, wide = threat_radius(f), start_radius(f, s)
+    spread = may_spread(s, f)
 
-    def shape_on(r_t: float) -> list[int]:
+    def shape_on(r_t: float) -> tuple[list[int], bool]:
         env = Envelope.of(f.r1_m, f.r2_m, r_t)
-        return auto_shape(size, env, section.layer_step_m, interleave, limit)
+        return auto_shape(size, env, section.layer_step_m, interleave, limit, spread)
 
     if wide == scheme:
         return shape_on(scheme)
@@ -381,8 +440,9 @@ def build_hierarchy(
     if section.shape is not None:
         ids, parent, layer = _from_shape(section.shape)
     elif section.size is not None and section.backbone is None:
-        shape = _shape_for_size(section, flocking, channel, sensing)
-        ids, parent, layer = _cut(*_from_shape(shape), section.size)
+        shape, spread = _shape_for_size(section, flocking, channel, sensing)
+        cut = _balanced_cut if spread else _cut
+        ids, parent, layer = cut(*_from_shape(shape), section.size)
     elif section.size is not None:
         ids, parent, layer = _from_size(section.size, section.backbone or 1)
     else:
@@ -422,12 +482,15 @@ def initial_positions(
     r2_m: float = 70.0,
     threat_m: float | None = None,
     threat_scope: str = "siblings",
+    spread: bool = False,
 ) -> FloatArray:
     """Initial positions ``(n, 3)``: the root at ``root_xy``, the formation round it.
 
     The layout is :mod:`simfc.formation`'s: every follower inside ``[r1, r2]`` of its leader
     with room to spare, no two UAVs of one layer closer than ``threat_m + r1``, clusters
-    apart (or interleaved on a lattice, for the layer scheme, where apart does not fit);
+    apart (or interleaved on a lattice, for the layer scheme, where apart does not fit; with
+    ``spread``, the interleaved layers spread over the ground their leaders reach:
+    :func:`simfc.formation.spread_positions`);
     backbone leaders on a ring of ``leader_spacing_m`` round the root and followers on a ring
     of ``follower_radius_m`` round their leader where that fits, tighter or on more rings
     where not. The whole formation is turned to the root's initial heading. The explicit form may
@@ -454,7 +517,7 @@ def initial_positions(
     explicit = {u.id: u.position_m for u in (section.uav or []) if u.position_m is not None}
     if planned is None:  # clusters must share ground: they interleave on a lattice
         rel = interleaved_positions(
-            hierarchy.parent, hierarchy.layer, z, hierarchy.root, env, hierarchy.ids
+            hierarchy.parent, hierarchy.layer, z, hierarchy.root, env, hierarchy.ids, spread
         )
         xy = root_xy + rel @ rot.T
         order: list[int] = []

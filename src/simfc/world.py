@@ -23,7 +23,13 @@ from simfc.errors import InputError
 from simfc.limits import check_memory
 from simfc.rng import stream
 from simfc.scenario import Scenario
-from simfc.separation import start_radius, threat_radius, vertical_room, widened_for_bearings
+from simfc.separation import (
+    may_spread,
+    start_radius,
+    threat_radius,
+    vertical_room,
+    widened_for_bearings,
+)
 from simfc.swarm import Hierarchy, SwarmState, hierarchy_of, initial_positions, layer_altitudes
 
 FloatArray = NDArray[np.float64]
@@ -116,7 +122,7 @@ def initial_state(world: World) -> SwarmState:
     heading = math.atan2(s0.vel[0, 1], s0.vel[0, 0])
     sc = world.scenario
 
-    def lay_out(r_threat: float) -> FloatArray:
+    def lay_out(r_threat: float, spread: bool) -> FloatArray:
         return initial_positions(
             sc.swarm,
             world.hierarchy,
@@ -127,6 +133,7 @@ def initial_state(world: World) -> SwarmState:
             world.params.r2,
             r_threat,
             sc.flocking.threat_scope,
+            spread,
         )
 
     # the UAVs start outside the threat radius the run flies with (world.params.threat,
@@ -135,26 +142,38 @@ def initial_state(world: World) -> SwarmState:
     # (the shape chosen from swarm.size is chosen to hold the wider one where some shape
     # does, swarm.build_hierarchy)
     scheme, wide = threat_radius(sc.flocking), start_radius(sc.flocking, sc.sensing)
-    try:
-        pos = lay_out(wide)
-    except InputError as exc:
-        if wide == scheme:
-            raise
-        if widened_for_bearings(sc.sensing, sc.flocking):
-            # the wide radius flown from the scheme's lattice makes threats of every
-            # neighbour at once (a [5, 8] circle on 5 m / 2 m fixes: collisions in 2 runs of
-            # 3, none flown blind on 6 m): refused, with the way to fly it blind
-            from simfc.sensing import bearing_sigma_m
 
-            raise InputError(
-                exc.field,
-                f"{exc.reason}; sensing.gnss's errors ({bearing_sigma_m(sc.sensing.gnss):.1f} "
-                f"m an axis of a pair's offset) need same-layer UAVs {wide + sc.flocking.r1_m:.1f}"
-                f" m apart for the {world.params.threat:.1f} m threat radius (or set "
-                f"flocking.threat_radius_m = {scheme:g} to fly them blind on the scheme's "
-                "radius)",
-            ) from None
-        pos = lay_out(scheme)
+    def start(spread: bool) -> FloatArray:
+        try:
+            return lay_out(wide, spread)
+        except InputError as exc:
+            if wide == scheme:
+                raise
+            if widened_for_bearings(sc.sensing, sc.flocking):
+                # the wide radius flown from the scheme's lattice makes threats of every
+                # neighbour at once (a [5, 8] circle on 5 m / 2 m fixes: collisions in 2 runs
+                # of 3, none flown blind on 6 m): refused, with the way to fly it blind
+                from simfc.sensing import bearing_sigma_m
+
+                sigma = bearing_sigma_m(sc.sensing.gnss)
+                raise InputError(
+                    exc.field,
+                    f"{exc.reason}; sensing.gnss's errors ({sigma:.1f} m an axis of a pair's "
+                    f"offset) need same-layer UAVs {wide + sc.flocking.r1_m:.1f} m apart for "
+                    f"the {world.params.threat:.1f} m threat radius (or set "
+                    f"flocking.threat_radius_m = {scheme:g} to fly them blind on the scheme's "
+                    "radius)",
+                ) from None
+            return lay_out(scheme, spread)
+
+    # the compact greedy packing wherever it holds the tree; the spread layers where the
+    # greedy one leaves the deep layers too little room (formation.spread_positions)
+    try:
+        pos = start(False)
+    except InputError:
+        if not may_spread(sc.sensing, sc.flocking):
+            raise
+        pos = start(True)
     n = world.hierarchy.n
     vel = np.zeros((n, 3))
     vel[:, :2] = s0.vel[0]
