@@ -9,6 +9,7 @@ presence beacons' share (the separation scheme's message cost). The pass line is
     python benchmarks/safety.py                 # the whole campaign (20 seeds; ~20 min on 2 cores)
     python benchmarks/safety.py --seeds 5 --quick
     python benchmarks/safety.py --scheme siblings   # the paper's sibling-only scheme
+    python benchmarks/safety.py --large --seeds 3   # 2,000 and 10,000 UAVs, one run at a time
 """
 
 from __future__ import annotations
@@ -128,6 +129,18 @@ CASES: list[tuple[str, str, list[str]]] = [
             *WINDY_MINUTE,
         ],
     ),
+    # receivers that tell bearings only beyond 21.5 m (10.8 m an axis): the threat radius
+    # widened to 23.3 m, the start 36.1 m apart, which only a spread layout holds for 200
+    (
+        "size 200 circle, GNSS 7 m / 3 m, wind 6",
+        "circle",
+        [
+            "swarm.size=200",
+            "sensing.gnss.bias_sigma_m=7",
+            "sensing.gnss.noise_sigma_m=3",
+            *WINDY_MINUTE,
+        ],
+    ),
     # receivers that cannot tell a bearing at the threat radius (15.8 m an axis): blind on
     # 6 m, the start 2 sigma + r1 = 33.6 m apart
     (
@@ -158,6 +171,27 @@ COLLISIONS_ONLY = {
 POOR_CASES: list[tuple[str, str, list[str]]] = [
     ("poor GNSS line", "line", POOR_GNSS),
     ("poor GNSS circle", "circle", POOR_GNSS),
+]
+# swarms beyond what one channel per layer carries, on the ideal network with the channel's
+# bound raised (docs/safety.md): their layers spread (formation.spread_positions); one run
+# per job (a batch of 10^4-UAV runs would hold them all in memory at once)
+LARGE_MINUTE = ["network.backend=ideal", "scenario.duration_s=60", "pingall.enabled=false"]
+LARGE_CASES: list[tuple[str, str, list[str]]] = [
+    (
+        "size 2000 line, ideal network",
+        "line",
+        ["swarm.size=2000", "network.channel.per_layer_max_uavs=2000", *LARGE_MINUTE],
+    ),
+    (
+        "size 10000 line, r 2/100, ideal network",
+        "line",
+        [
+            "swarm.size=10000",
+            "network.channel.per_layer_max_uavs=10000",
+            "flocking.r2_m=100",
+            *LARGE_MINUTE,
+        ],
+    ),
 ]
 QUICK_S = 60.0
 
@@ -190,9 +224,28 @@ def run_case(args: tuple[str, str, list[str], list[int], float | None, str]) -> 
         "min_sep": min(seps) if seps else float("nan"),
         "outside": outside,
         "ACM": acm,
-        "beacon_share": beacons / control if control else 0.0,
+        "beacons": beacons,
+        "control": control,
         "wall_s": wall,
         "r1": scs[0].flocking.r1_m,
+    }
+
+
+def merge(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """One case's row from the rows of its jobs (a large case runs a job per seed)."""
+    if len(parts) == 1 or any("refused" in p for p in parts):
+        return parts[0]
+    runs = sum(p["runs"] for p in parts)
+    return {
+        **parts[0],
+        "runs": runs,
+        "collisions": sum(p["collisions"] for p in parts),
+        "min_sep": min(p["min_sep"] for p in parts),
+        "outside": max(p["outside"] for p in parts),
+        "ACM": sum(p["ACM"] * p["runs"] for p in parts) / runs,
+        "beacons": sum(p["beacons"] for p in parts),
+        "control": sum(p["control"] for p in parts),
+        "wall_s": sum(p["wall_s"] for p in parts),
     }
 
 
@@ -203,13 +256,18 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheme", choices=["layer", "siblings"], default="layer")
     ap.add_argument("--only", help="run the cases whose name contains this")
+    ap.add_argument(
+        "--large", action="store_true", help="the large swarms instead (2,000 and 10,000 UAVs)"
+    )
     a = ap.parse_args()
     duration = QUICK_S if a.quick else None
-    cases = [c for c in CASES + POOR_CASES if a.only is None or a.only in c[0]]
+    pool_of = LARGE_CASES if a.large else CASES + POOR_CASES
+    cases = [c for c in pool_of if a.only is None or a.only in c[0]]
     jobs = []
+    seeds = list(range(1, a.seeds + 1))
     for name, base, ov in cases:
-        seeds = list(range(1, a.seeds + 1))
-        jobs.append((name, base, ov, seeds, duration, a.scheme))
+        for part in [[s] for s in seeds] if a.large else [seeds]:
+            jobs.append((name, base, ov, part, duration, a.scheme))
     print(f"scheme {a.scheme}; outside = worst pair's fraction outside [r1, r2] after warm-up")
     print(
         f"{'case':28s} {'n':>5s} {'runs':>4s} {'coll':>4s} {'min sep':>8s} {'outside':>8s} "
@@ -217,7 +275,12 @@ def main() -> None:
     )
     total = 0
     with ProcessPoolExecutor(a.workers) as pool:
-        for r in pool.map(run_case, jobs):
+        rows: dict[str, list[dict[str, Any]]] = {}
+        for job, row in zip(jobs, pool.map(run_case, jobs), strict=True):
+            rows.setdefault(job[0], []).append(row)
+            if len(rows[job[0]]) < sum(1 for j in jobs if j[0] == job[0]):
+                continue
+            r = merge(rows[job[0]])
             if "refused" in r:
                 print(f"{r['case']:28s} refused: {r['refused']}", flush=True)
                 continue
@@ -226,7 +289,8 @@ def main() -> None:
             print(
                 f"{r['case']:28s} {r['n']:5d} {r['runs']:4d} {r['collisions']:4d} "
                 f"{r['min_sep']:8.2f} {r['outside']:8.4f} {r['ACM']:8.1f} "
-                f"{r['beacon_share']:8.1%} {r['wall_s']:6.0f}s {'ok' if ok else 'FAIL'}",
+                f"{r['beacons'] / max(r['control'], 1):8.1%} {r['wall_s']:6.0f}s "
+                f"{'ok' if ok else 'FAIL'}",
                 flush=True,
             )
     print(f"total collisions: {total}")

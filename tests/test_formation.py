@@ -442,3 +442,32 @@ def test_without_a_channel_bound_a_size_alone_spreads_where_the_greedy_packing_c
         # the partial last layer shared out: every leader above it leads some of it
         above = np.flatnonzero(h.layer == h.depth - 1)
         assert np.all(np.bincount(h.parent[h.layer == h.depth], minlength=h.n)[above] >= 1)
+
+
+def test_spread_followers_start_in_the_inner_part_of_their_band_where_the_tree_fits() -> None:
+    """Spread followers start within the inner ``SPREAD_REACH[0]`` of their band's width
+    wherever the whole tree fits so (a margin for the flight: 2,000 UAVs spread to their
+    bands' edges had a pair outside r2 2 % of the time, none so), and use the whole band only
+    where it does not (``[4, 3, 3, 3, 3, 3, 3, 3]`` cut to 10^4); ``swarm.size`` alone picks
+    the shallowest shape that fits the inner part first (2,000 UAVs: five layers, not the
+    four that fit only to the edge)."""
+    from simfc.formation import SPREAD_REACH, spread_positions
+    from simfc.swarm import _balanced_cut, _tree, auto_shape
+
+    env = Envelope.of(2.0, 70.0, 6.0)
+    assert auto_shape(2000, env, 10.0, True, 0) == ([3, 5, 5, 5, 5], True)
+
+    def reach_of(shape: list[int], size: int) -> float:
+        _, par, lay, z, ids = _tree(shape, size, 10.0, _balanced_cut)
+        xy = spread_positions(par, lay, z, 0, env, ids)
+        _check_spread(par, lay, z, env, xy)
+        f = np.flatnonzero(par >= 0)
+        dz = np.abs(z[f] - z[par[f]])
+        inner = np.sqrt(np.maximum(env.inner**2 - dz**2, 0.0))
+        outer = np.sqrt(env.outer**2 - dz**2)
+        d = np.hypot(*(xy[f] - xy[par[f]]).T)
+        return float(np.max((d - inner) / (outer - inner)))
+
+    assert reach_of([3, 5, 5, 5, 5], 2000) <= SPREAD_REACH[0] + 1e-9
+    assert reach_of([5, 7, 7, 7], 2000) > SPREAD_REACH[0]  # four layers: to the edge
+    assert reach_of([4, 3, 3, 3, 3, 3, 3, 3], 10_000) > SPREAD_REACH[0]

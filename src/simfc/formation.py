@@ -330,6 +330,9 @@ def greedy_positions(
 
 SPREAD_SLACK = 1.05  # lattice points per follower on the ground a spread layer can reach
 SPREAD_SHRINK = 0.9  # the lattice spacing's step down when a layer's followers do not all fit
+# how far out in its band (a fraction of the band's width) a spread follower may start: the
+# first that holds the whole tree
+SPREAD_REACH = (0.75, 1.0)
 
 
 def spread_positions(
@@ -339,6 +342,7 @@ def spread_positions(
     root: int,
     env: Envelope,
     ids: tuple[str, ...],
+    reach: float | None = None,
 ) -> FloatArray:
     """Horizontal positions ``(n, 2)`` of interleaved clusters whose layers are spread over
     all the ground their leaders reach: for trees too big for :func:`greedy_positions`.
@@ -356,6 +360,14 @@ def spread_positions(
     Raises:
         InputError: when even the ``min_gap`` lattice leaves some follower without a point.
     """
+    if reach is None:
+        # the band's inner part where the tree fits there: a margin for the flight
+        for frac in SPREAD_REACH[:-1]:
+            try:
+                return spread_positions(parent, layer, z, root, env, ids, frac)
+            except InputError:
+                continue
+        reach = SPREAD_REACH[-1]
     n = len(parent)
     g = env.min_gap
     xy = np.zeros((n, 2))
@@ -374,27 +386,27 @@ def spread_positions(
             outer = np.sqrt(np.maximum(env.outer**2 - dz**2, 0.0))
             cap = np.bincount(slot, minlength=len(leads))
             others = xy[placed & (layer == lay)]
-            spacing, done = _spread_spacing(xy[leads], inner, outer, g, others, len(kids)), False
-            while not done:
-                pts, lead_e, pt_e = _reach_edges(xy[leads], inner, outer, spacing, g, others)
+            far = inner + reach * (outer - inner)
+            spacing = _spread_spacing(xy[leads], inner, far, g, others, len(kids))
+            while True:
+                pts, lead_e, pt_e = _reach_edges(xy[leads], inner, far, spacing, g, others)
                 got, take = _flow(cap, lead_e, pt_e, len(pts))
-                if got == len(kids):
-                    # each leader's points to its followers, in index order
-                    by_lead = np.argsort(slot, kind="stable")
-                    xy[kids[by_lead]] = pts[take]
-                    placed[kids] = True
-                    done = True
-                elif spacing <= g:
-                    raise InputError(
-                        "swarm",
-                        f"the start formation does not fit: the {len(kids)} followers in "
-                        f"layer {lay} of {len(leads)} leaders find room for {got} inside "
-                        f"their leaders' [r1, r2], {g:.1f} m apart (raise flocking.r2_m, "
-                        "lower flocking.r1_m, or give fewer followers per leader or more "
-                        "layers)",
-                    )
-                else:
-                    spacing = max(g, spacing * SPREAD_SHRINK)
+                if got == len(kids) or spacing <= g:
+                    break
+                spacing = max(g, spacing * SPREAD_SHRINK)
+            if got < len(kids):
+                raise InputError(
+                    "swarm",
+                    f"the start formation does not fit: the {len(kids)} followers in "
+                    f"layer {lay} of {len(leads)} leaders find room for {got} inside "
+                    f"their leaders' [r1, r2], {g:.1f} m apart (raise flocking.r2_m, "
+                    "lower flocking.r1_m, or give fewer followers per leader or more "
+                    "layers)",
+                )
+            # each leader's points to its followers, in index order
+            by_lead = np.argsort(slot, kind="stable")
+            xy[kids[by_lead]] = pts[take]
+            placed[kids] = True
     return xy
 
 

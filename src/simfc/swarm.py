@@ -13,6 +13,7 @@ The state is a struct of arrays (:class:`SwarmState`); tree queries are function
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Callable
@@ -23,6 +24,7 @@ from numpy.typing import NDArray
 
 from simfc.errors import InputError
 from simfc.formation import (
+    SPREAD_REACH,
     DoesNotFitError,
     Envelope,
     greedy_positions,
@@ -233,6 +235,21 @@ def auto_shape(
     Raises:
         InputError: when no such shape of at most ``MAX_DEPTH`` layers fits.
     """
+    shape, spread_ = _auto_shape(size, env, layer_step_m, interleave, max_layer_uavs, spread)
+    return list(shape), spread_
+
+
+@functools.lru_cache(maxsize=64)
+def _auto_shape(
+    size: int,
+    env: Envelope,
+    layer_step_m: float,
+    interleave: bool,
+    max_layer_uavs: int,
+    spread: bool,
+) -> tuple[tuple[int, ...], bool]:
+    """:func:`auto_shape`, memoised: every part that rebuilds a run's hierarchy
+    (:func:`hierarchy_of`) asks again, and a spread search of 10^5 UAVs takes minutes."""
     shapes = []
     for depth in range(2, MAX_DEPTH + 1):
         best: tuple[int, int, list[int]] | None = None
@@ -251,7 +268,7 @@ def auto_shape(
             tree_offsets(par, z, 0, np.zeros(len(par)), env)
         except DoesNotFitError:
             continue
-        return shape, False
+        return tuple(shape), False
     if interleave:
         # where no even shape keeps every layer's channel within its bound, the tapered ones
         tapered = (
@@ -271,14 +288,19 @@ def auto_shape(
                 greedy_positions(par, lay, z, 0, env, ids_)
             except InputError:
                 continue
-            return shape, False
-        for shape, *_ in within if spread else ():
-            _, par, lay, z, ids_ = _tree(shape, size, layer_step_m, _balanced_cut)
-            try:
-                spread_positions(par, lay, z, 0, env, ids_)
-            except InputError:
-                continue
-            return shape, True
+            return tuple(shape), False
+        # spread: the shallowest shape whose followers start in the inner part of their band
+        # (SPREAD_REACH), else the shallowest that fits at all
+        for reach in SPREAD_REACH if spread else ():
+            for shape, _, lay, _, _ in within:
+                if not _room_for_layers(lay, env, reach):
+                    continue
+                _, par, lay, z, ids_ = _tree(shape, size, layer_step_m, _balanced_cut)
+                try:
+                    spread_positions(par, lay, z, 0, env, ids_, reach)
+                except InputError:
+                    continue
+                return tuple(shape), True
     shared = (
         f", with interleaved clusters at most {max_layer_uavs} UAVs per layer (the channel a "
         "layer shares: network.channel.per_layer_max_uavs, which network.backend = ideal, "
@@ -292,6 +314,17 @@ def auto_shape(
         f"leader fits {size} UAVs inside [r1, r2]{shared} (raise flocking.r2_m or lower "
         "flocking.r1_m, or give swarm.shape)",
     )
+
+
+def _room_for_layers(layer: IntArray, env: Envelope, reach: float) -> bool:
+    """A necessary condition for a spread layout (cheap, to skip the shapes that cannot fit
+    before laying them out): every layer's UAVs have room on the ``min_gap`` lattice within
+    the disc its leaders can reach from the root, ``reach`` of the band's width a layer."""
+    step = env.inner + reach * (env.outer - env.inner)
+    cell = math.sqrt(3.0) / 2.0 * env.min_gap**2
+    counts = np.bincount(layer)[1:]
+    room = [math.pi * (k * step + env.min_gap) ** 2 / cell for k in range(1, len(counts) + 1)]
+    return bool(np.all(counts <= np.asarray(room)))
 
 
 Cut = Callable[[list[str], list[int], list[int], int], tuple[list[str], list[int], list[int]]]
