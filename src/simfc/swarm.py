@@ -305,7 +305,7 @@ def _auto_shape(
         f", with interleaved clusters at most {max_layer_uavs} UAVs per layer (the channel a "
         "layer shares: network.channel.per_layer_max_uavs, which network.backend = ideal, "
         "carrying any load, may raise)"
-        if interleave and max_layer_uavs
+        if interleave and 0 < max_layer_uavs < size  # (a bound of size or more binds none)
         else ""
     )
     raise InputError(
