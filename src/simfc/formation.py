@@ -357,6 +357,10 @@ def spread_positions(
     the layer) to the points (capacity one), :func:`scipy.sparse.csgraph.maximum_flow`. Where
     the flow falls short the lattice is refined by ``SPREAD_SHRINK``, down to ``min_gap``.
 
+    ``reach``: followers start at most this fraction of their band's width out from its inner
+    edge; None: the first of ``SPREAD_REACH`` at which the whole tree fits (a margin for the
+    flight where it does: a follower on its band's edge has little room before r2).
+
     Raises:
         InputError: when even the ``min_gap`` lattice leaves some follower without a point.
     """
