@@ -10,6 +10,7 @@ presence beacons' share (the separation scheme's message cost). The pass line is
     python benchmarks/safety.py --seeds 5 --quick
     python benchmarks/safety.py --scheme siblings   # the paper's sibling-only scheme
     python benchmarks/safety.py --large --seeds 3   # 2,000 and 10,000 UAVs, one run at a time
+    python benchmarks/safety.py --set protocol.status_drift_m=1.5   # a trial of any setting
 """
 
 from __future__ import annotations
@@ -196,9 +197,11 @@ LARGE_CASES: list[tuple[str, str, list[str]]] = [
 QUICK_S = 60.0
 
 
-def run_case(args: tuple[str, str, list[str], list[int], float | None, str]) -> dict[str, Any]:
-    name, base, overrides, seeds, duration, scheme = args
-    extra = [f"flocking.threat_scope={scheme}", "metrics.warmup_s=15"]
+def run_case(
+    args: tuple[str, str, list[str], list[int], float | None, str, list[str]],
+) -> dict[str, Any]:
+    name, base, overrides, seeds, duration, scheme, sets = args
+    extra = [f"flocking.threat_scope={scheme}", "metrics.warmup_s=15", *sets]
     if scheme == "siblings":
         extra += ["network.channel.channel_plan=per-cluster", "network.tick_spread_s=0"]
     if duration is not None:
@@ -259,6 +262,9 @@ def main() -> None:
     ap.add_argument(
         "--large", action="store_true", help="the large swarms instead (2,000 and 10,000 UAVs)"
     )
+    ap.add_argument(
+        "--set", action="append", default=[], help="an override for every case (repeat)"
+    )
     a = ap.parse_args()
     duration = QUICK_S if a.quick else None
     pool_of = LARGE_CASES if a.large else CASES + POOR_CASES
@@ -267,7 +273,7 @@ def main() -> None:
     seeds = list(range(1, a.seeds + 1))
     for name, base, ov in cases:
         for part in [[s] for s in seeds] if a.large else [seeds]:
-            jobs.append((name, base, ov, part, duration, a.scheme))
+            jobs.append((name, base, ov, part, duration, a.scheme, a.set))
     print(f"scheme {a.scheme}; outside = worst pair's fraction outside [r1, r2] after warm-up")
     print(
         f"{'case':28s} {'n':>5s} {'runs':>4s} {'coll':>4s} {'min sep':>8s} {'outside':>8s} "
