@@ -57,7 +57,7 @@ def main() -> int:
         t0 = time.perf_counter()
         hierarchy_of(s)
         t1 = time.perf_counter()
-        w = build_world(s)  # chooses the hierarchy again (it is not cached)
+        w = build_world(s)  # (the hierarchy's shape is memoised: swarm.auto_shape)
         t2 = time.perf_counter()
         pos = initial_state(w).pos
         t3 = time.perf_counter()

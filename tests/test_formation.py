@@ -394,14 +394,14 @@ def test_spread_layers_hold_a_tree_the_greedy_packing_refuses() -> None:
     the upper layers round the root and runs out of room; spread, each layer reaches a
     leader's annulus beyond the one above (the last over 400 m out) and the whole tree lays
     out as a valid start formation."""
-    from simfc.formation import greedy_positions, interleaved_positions
+    from simfc.formation import interleaved_positions, spread_positions
     from simfc.swarm import _balanced_cut, _tree
 
     _, par, lay, z, ids = _tree([4, 3, 3, 3, 3, 3, 3, 3], 10_000, 10.0, _balanced_cut)
     env = Envelope.of(2.0, 70.0, 6.0)
     with pytest.raises(InputError):
-        greedy_positions(par, lay, z, 0, env, ids)
-    xy = interleaved_positions(par, lay, z, 0, env, ids, spread=True)
+        interleaved_positions(par, lay, z, 0, env, ids)
+    xy = spread_positions(par, lay, z, 0, env, ids)
     _check_spread(par, lay, z, env, xy)
     radius = [float(np.hypot(*xy[lay == k].T).max()) for k in range(1, 9)]
     assert all(b - a > 0.5 * env.outer for a, b in itertools.pairwise(radius[1:]))

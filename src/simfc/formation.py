@@ -235,7 +235,6 @@ def interleaved_positions(
     root: int,
     env: Envelope,
     ids: tuple[str, ...],
-    spread: bool = False,
 ) -> FloatArray:
     """Horizontal positions ``(n, 2)`` (root at the origin, unrotated) when clusters must
     share ground: each layer is a hexagonal lattice of spacing ``min_gap``, and every leader,
@@ -244,29 +243,9 @@ def interleaved_positions(
     clusters (``threat_scope = "layer"``); every follower is still inside ``[a, b]`` of its
     leader and no two UAVs of one layer are closer than ``min_gap``.
 
-    The assignment is greedy (breadth-first, each leader's followers at once,
-    :func:`greedy_positions`); with ``spread``, the layers are spread over the ground their
-    leaders reach instead (:func:`spread_positions`: for trees whose deep layers the greedy
-    packing leaves too little room, the upper layers packed round the root).
-
-    Raises:
-        InputError: when some follower finds no place inside its leader's annulus.
-    """
-    lay_out = spread_positions if spread else greedy_positions
-    return lay_out(parent, layer, z, root, env, ids)
-
-
-def greedy_positions(
-    parent: IntArray,
-    layer: IntArray,
-    z: FloatArray,
-    root: int,
-    env: Envelope,
-    ids: tuple[str, ...],
-) -> FloatArray:
-    """:func:`interleaved_positions`' greedy lattice packing (every leader, breadth-first,
-    takes the free points of its layer's ``min_gap`` lattice nearest a point part-way out from
-    it): compact, and the layout of every swarm it holds.
+    The assignment is greedy (breadth-first, each leader's followers at once): compact, and
+    the layout of every tree it holds; it packs the upper layers round the root, so a deep
+    tree's lower layers may find no room, where :func:`spread_positions` lays them out.
 
     Raises:
         InputError: when a leader finds too few free points inside its annulus.
@@ -345,7 +324,7 @@ def spread_positions(
     reach: float | None = None,
 ) -> FloatArray:
     """Horizontal positions ``(n, 2)`` of interleaved clusters whose layers are spread over
-    all the ground their leaders reach: for trees too big for :func:`greedy_positions`.
+    all the ground their leaders reach: for trees too big for :func:`interleaved_positions`.
 
     Layer by layer from the top (within a layer, the followers of its own leaders after
     them), a layer's followers take points of a hexagonal lattice laid over the union of

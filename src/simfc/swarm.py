@@ -27,7 +27,6 @@ from simfc.formation import (
     SPREAD_REACH,
     DoesNotFitError,
     Envelope,
-    greedy_positions,
     interleaved_positions,
     layout,
     min_layer_gap,
@@ -285,7 +284,7 @@ def _auto_shape(
         ]
         for shape, par, lay, z, ids_ in within:
             try:
-                greedy_positions(par, lay, z, 0, env, ids_)
+                interleaved_positions(par, lay, z, 0, env, ids_)
             except InputError:
                 continue
             return tuple(shape), False
@@ -413,7 +412,6 @@ def _shape_for_size(
 ) -> tuple[list[int], bool]:
     """:func:`build_hierarchy`'s shape for ``swarm.size`` alone, and whether it is spread
     (:func:`auto_shape`)."""
-
     assert section.size is not None
     size = section.size
     f = flocking if flocking is not None else FlockingSection()
@@ -549,9 +547,8 @@ def initial_positions(
     rot = np.array([[c, -s], [s, c]])
     explicit = {u.id: u.position_m for u in (section.uav or []) if u.position_m is not None}
     if planned is None:  # clusters must share ground: they interleave on a lattice
-        rel = interleaved_positions(
-            hierarchy.parent, hierarchy.layer, z, hierarchy.root, env, hierarchy.ids, spread
-        )
+        lay_out = spread_positions if spread else interleaved_positions
+        rel = lay_out(hierarchy.parent, hierarchy.layer, z, hierarchy.root, env, hierarchy.ids)
         xy = root_xy + rel @ rot.T
         order: list[int] = []
         children: dict[int, list[int]] = {}
