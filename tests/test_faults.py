@@ -67,6 +67,22 @@ BAD = [
     ('faults.gnss=[{uavs = ["F11", "nobody"]}]', "faults.gnss.0.uavs.1", "no UAV called"),
     ('faults.rss=[{uavs = ["F11"], bias_db = 1000.0}]', "faults.rss.0.bias_db", "less than"),
     ("faults.link=[{loss = 0.2, channels = [36]}]", "faults.link.0.channels", "scope"),
+    (
+        'faults.link=[{loss = 0.2, scope = "channel", channels = [165]}]',
+        "faults.link.0.channels",
+        "the swarm uses no channel 165",
+    ),
+    ("faults.rss=[{uavs = [], bias_db = 5.0}]", "faults.rss.0.uavs", "at least 1"),
+    (
+        'faults.uav=[{id = "L12", at_s = 1.0}, {id = "L12", at_s = 2.0}]',
+        "faults.uav.1",
+        "already crashes in faults.uav.0",
+    ),
+    (
+        "faults.uav=[{root = true, at_s = 1.0}, {root = true, at_s = 2.0}]",
+        "faults.uav.1",
+        "already crashes",
+    ),
     ("election.timeout_s=0", "election.timeout_s", "greater than 0"),
 ]
 
@@ -80,6 +96,17 @@ def test_bad_faults_are_refused_in_one_line_naming_the_field(
     assert exc.value.field.startswith(field), str(exc.value)
     assert why in str(exc.value)
     assert "\n" not in str(exc.value)
+
+
+def test_a_silence_then_a_crash_of_one_uav_is_a_plan(make_scenario: Make) -> None:
+    """Only a second crash is refused: a UAV may fall silent for a while and crash later."""
+    w = build_world(
+        make_scenario(
+            'faults.uav=[{id = "L12", kind = "silent", at_s = 1.0, until_s = 2.0},'
+            ' {id = "L12", at_s = 3.0}]'
+        )
+    )
+    assert w.scenario.faults.uav[1].kind == "crash"
 
 
 def test_the_command_refuses_a_bad_fault_with_status_2(
@@ -405,3 +432,15 @@ def test_a_follower_that_missed_its_leaders_statuses_asks_and_gets_one_at_once()
     acm = sum(m["messages"][k]["messages"] for k in kinds if k in m["messages"])
     assert m["control_messages"] == acm  # the requests are control messages (ACM)
     assert m["holding_uav_steps"] == 0
+
+
+def test_a_crashed_roots_fall_is_not_distance_flown() -> None:
+    """D_L (eq. (20)'s denominator) is the distance the root flew: a root that crashes at
+    2 s on the paper's line (10 m/s) flew about 20 m, and its 100 m fall to the ground adds
+    nothing; the same run without the crash flies 10 m a second to the end."""
+    common = ["scenario.duration_s=6", "metrics.warmup_s=0"]
+    crashed = simulate(sc.load("line", [*common, "faults.uav=[{root = true, at_s = 2.0}]"]))
+    whole = simulate(sc.load("line", common))
+    speed = sc.load("line").trajectory.speed_mps
+    assert crashed.metrics["D_L"] == pytest.approx(2.0 * speed, rel=0.1)
+    assert whole.metrics["D_L"] == pytest.approx(6.0 * speed, rel=0.05)

@@ -370,6 +370,19 @@ def test_spread_layers_are_inside_the_annulus_and_apart(
     _check_spread(par, lay, z, env, xy)
 
 
+def test_a_spread_refusal_counts_the_followers_that_found_room() -> None:
+    """12 UAVs in one layer round the root on a 2-12 m band, 8 m apart: the line says how many
+    of the layer's followers there are, under how many leaders, and how many found room."""
+    from simfc.formation import spread_positions
+    from simfc.swarm import _tree
+
+    _, par, lay, z, ids = _tree([12], 12, 10.0)
+    with pytest.raises(InputError) as exc:
+        spread_positions(par, lay, z, 0, Envelope.of(2.0, 12.0, 6.0), ids)
+    assert exc.value.field == "swarm"
+    assert "of the 11 followers in layer 1 (under 1 leader), only 6 find room" in exc.value.reason
+
+
 def test_the_balanced_cut_shares_the_last_layer_over_every_leader() -> None:
     """``[3, 4, 5]`` cut to 40 UAVs: the 3 + 12 of the full layers, and the 25 of the last
     shared over its 12 leaders, two or three each (the plain cut gives the first five all

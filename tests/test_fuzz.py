@@ -59,6 +59,7 @@ BASE: dict[str, Any] = {
 NULL_OK = {
     "pairs.*.EECR",  # the root flew no distance (D_L = 0): TAD / D_L is undefined
     "min_separation",  # a swarm of one UAV has no pair
+    "claims.within_r1_r2_after_warmup",  # no sample after the warm-up (a run no longer)
     "connectivity.components_max",  # not sampled (more UAVs than connectivity_max_uavs)
     "connectivity.algebraic_min",
     "connectivity.algebraic_mean",

@@ -243,7 +243,8 @@ def test_swarm_size_matches_the_built_hierarchy(shape: list[int], n: int) -> Non
     ("out", "reason"),
     [
         pytest.param(".", "current folder", id="out-dot"),
-        pytest.param("", "current folder", id="out-empty"),
+        pytest.param("", "an empty path ('')", id="out-empty"),
+        pytest.param("  ", "an empty path", id="out-blank"),
         pytest.param("/proc/x", "cannot create", id="out-proc"),
         pytest.param("plainfile/sub", "is a file", id="out-through-a-file"),
         pytest.param("a" * 300, "too long", id="out-300-characters"),

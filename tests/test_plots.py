@@ -220,6 +220,13 @@ def test_plot_commands(run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixt
     args = parser.parse_args(["plot", str(run_dir), "--format", "jpg"])
     with pytest.raises(InputError, match="--format"):
         args.func(args)
+    for bad in ("-5", "nan", "1e9", str(DURATION_S + 5)):  # not an instant of the run
+        args = parser.parse_args(
+            ["plot", str(run_dir), "--out", str(tmp_path / "r"), "--times", bad]
+        )
+        with pytest.raises(InputError, match=r"--times: .* is not within the run"):
+            args.func(args)
+    assert not (tmp_path / "r").exists()
     gif = tmp_path / "a.gif"
     args = parser.parse_args(["animate", str(run_dir), "--out", str(gif), "--max-frames", "3"])
     assert args.func(args) == 0

@@ -231,6 +231,19 @@ def test_outside_fraction_counts_the_time_outside_r1_r2_after_warmup(make_scenar
     assert np.all(d[-1] <= 30.0)
 
 
+def test_a_run_within_its_warm_up_does_not_claim_the_annulus(make_scenario) -> None:  # type: ignore[no-untyped-def]
+    """No sample after ``metrics.warmup_s``: the annulus claim is not measured (None, and the
+    printed line says so), not "holds" on zero samples; one period past it, it is measured."""
+    from simfc.report import claim_lines
+
+    short = simulate(make_scenario("scenario.duration_s=2", "metrics.warmup_s=5"))
+    assert short.metrics["claims"]["within_r1_r2_after_warmup"] is None
+    line = next(x for x in claim_lines(short.metrics) if "after warm-up" in x)
+    assert "not measured" in line and "holds" not in line
+    longer = simulate(make_scenario("scenario.duration_s=2", "metrics.warmup_s=1"))
+    assert longer.metrics["claims"]["within_r1_r2_after_warmup"] is True
+
+
 def test_the_tiny_scenario_runs_and_keeps_its_formation(tiny) -> None:
     r = simulate(tiny)
     assert r.metrics["n_uavs"] == 6 and r.metrics["steps"] == 100

@@ -198,6 +198,21 @@ def test_every_uav_flies_at_its_layers_altitude_and_the_root_at_its_start() -> N
     np.testing.assert_array_equal(layer_altitudes(section, 4), [120.0, 100.0, 90.0, 80.0])
 
 
+def test_a_step_that_takes_a_layer_underground_is_refused() -> None:
+    """Layers below the given altitudes are ``layer_step_m`` apart down to the ground (z = 0,
+    where a crashed UAV lies) and no further; altitudes given by name may be below it."""
+    deep = SwarmSection(shape=[1] * 11)  # from 100 m, 10 m a layer: layer 11 at 0 m
+    assert layer_altitudes(deep, 10)[-1] == 10.0
+    with pytest.raises(InputError, match="layer 11 of 11 at 0 m, at or below the ground") as e:
+        layer_altitudes(deep, 11)
+    assert e.value.field == "swarm.layer_step_m"
+    steep = SwarmSection(shape=[1, 1], layer_step_m=5000.0)
+    with pytest.raises(InputError, match="layer 2 of 2 at -4900 m"):
+        layer_altitudes(steep, 2)
+    valley = SwarmSection(shape=[1, 1], layer_altitude_m=[100.0, -20.0])
+    np.testing.assert_array_equal(layer_altitudes(valley, 2), [100.0, -20.0])
+
+
 def test_papers_formation_is_within_r1_r2() -> None:
     h, pos, _ = place(SwarmSection(shape=[3, 2]))
     f, lead = h.pairs()

@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from simfc.errors import InputError, add_overrides, positive_int
+from simfc.errors import InputError, add_overrides, path_arg, positive_int
 
 EXIT_INPUT = 2
 
@@ -27,7 +27,7 @@ def _add_run(sub: Any) -> None:
     p = sub.add_parser("run", help="run one scenario and write its results")
     p.add_argument("scenario", help="a built-in scenario name or a TOML file")
     p.add_argument(
-        "--out", type=Path, default=None, help="output folder (default: runs/NAME-seedSEED)"
+        "--out", type=path_arg, default=None, help="output folder (default: runs/NAME-seedSEED)"
     )
     add_overrides(p, "override a scenario key, e.g. --set timing.T0_s=0.2 (repeatable)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
         "| resilience",
     )
     rp.add_argument("--seeds", type=int, default=10, help="seeds per experiment (default 10)")
-    rp.add_argument("--out", type=Path, default=Path("reproduction"), help="output folder")
+    rp.add_argument("--out", type=path_arg, default=Path("reproduction"), help="output folder")
     rp.add_argument(
         "--controllers",
         default="simfc,apf-lf",
@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     cb.add_argument("--seeds", type=positive_int, default=3)
     cb.add_argument("--backends", default="channel,ns3", help="two backends (default channel,ns3)")
     add_overrides(cb, "override a key in every run (repeatable)")
-    cb.add_argument("--out", type=Path, default=None, help="also write DIR/compare.json")
+    cb.add_argument("--out", type=path_arg, default=None, help="also write DIR/compare.json")
     return parser
 
 

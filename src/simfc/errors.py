@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 
 class InputError(ValueError):
@@ -27,6 +28,14 @@ class InputError(ValueError):
     def __reduce__(self) -> tuple[type[InputError], tuple[str, str]]:
         # picklable, so that a worker process (pool, Dask) hands it back as it was raised
         return (type(self), (self.field, self.reason))
+
+
+def path_arg(text: str) -> Path:
+    """An argparse ``type``: a path that is not empty (``Path("")`` would be the current
+    folder, and the message would name ``.`` where the user typed nothing)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"an empty path ({text!r}); give a path")
+    return Path(text)
 
 
 def positive_int(text: str) -> int:

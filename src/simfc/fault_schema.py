@@ -89,10 +89,11 @@ class LinkFault(_Window):
     loss: Probability = 0.0
     burst_s: lim.DurationOrZero = 0.0
     scope: Literal["uav", "channel"] = "uav"
-    uavs: Annotated[list[UavId], Field(max_length=lim.MAX_UAVS)] | None = None
-    channels: Annotated[list[Annotated[int, Field(ge=1, le=196)]], Field(max_length=64)] | None = (
-        None
-    )
+    uavs: Annotated[list[UavId], Field(min_length=1, max_length=lim.MAX_UAVS)] | None = None
+    channels: (
+        Annotated[list[Annotated[int, Field(ge=1, le=196)]], Field(min_length=1, max_length=64)]
+        | None
+    ) = None
     model: Literal["auto", "simfc", "ns3"] = "auto"
 
     @model_validator(mode="after")
@@ -119,7 +120,7 @@ class GnssFault(_Window):
     """One ``[[faults.gnss]]`` entry: an outage or a jump of the listed UAVs' fixes."""
 
     kind: Literal["outage", "jump"] = "outage"
-    uavs: Annotated[list[UavId], Field(max_length=lim.MAX_UAVS)] | None = None
+    uavs: Annotated[list[UavId], Field(min_length=1, max_length=lim.MAX_UAVS)] | None = None
     drift_mps: Annotated[float, Field(ge=0.0, le=lim.MAX_SPEED_MPS, allow_inf_nan=False)] = 0.2
     jump_m: lim.Vec2 = (0.0, 0.0)
 
@@ -127,7 +128,7 @@ class GnssFault(_Window):
 class RssFault(_Window):
     """One ``[[faults.rss]]`` entry: a bias on every RSS sample the listed UAVs take."""
 
-    uavs: Annotated[list[UavId], Field(max_length=lim.MAX_UAVS)] | None = None
+    uavs: Annotated[list[UavId], Field(min_length=1, max_length=lim.MAX_UAVS)] | None = None
     bias_db: lim.Db = 0.0
 
 

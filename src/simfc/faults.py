@@ -29,7 +29,7 @@ from simfc.fault_schema import FaultsSection, GnssFault, LinkFault
 from simfc.network.base import Deliveries, Transmissions
 from simfc.network.topology import RadioTopology
 from simfc.rng import stream
-from simfc.scenario import Scenario
+from simfc.scenario import ChannelSection, Scenario
 from simfc.swarm import Hierarchy
 
 FloatArray = NDArray[np.float64]
@@ -57,16 +57,44 @@ def leaders_of_layer(h: Hierarchy, layer: int) -> IntArray:
 
 
 def check(
-    section: FaultsSection, h: Hierarchy, duration_s: float, backend: str = "channel"
+    section: FaultsSection,
+    h: Hierarchy,
+    duration_s: float,
+    backend: str = "channel",
+    channels: ChannelSection | None = None,
 ) -> None:
-    """Refuse faults that name no UAV of the swarm or fall outside the run, or ask ns-3's
-    error models of another backend (one line)."""
+    """Refuse faults that name no UAV of the swarm (or a radio channel it does not use, with
+    ``channels``) or fall outside the run, a UAV that crashes twice, or ns-3's error models
+    asked of another backend (one line)."""
+    used = None
+    if channels is not None and any(lf.channels for lf in section.link):
+        from simfc.network.topology import RadioTopology
+
+        topo = RadioTopology.build(h, channels)
+        used = {topo.backbone_channel, *topo.ap_channel[topo.ap_channel >= 0].tolist()}
     for k, lf in enumerate(section.link):
         if lf.model == "ns3" and backend != "ns3":
             raise InputError(
                 f"faults.link.{k}.model",
                 f'"ns3" (ns-3\'s own error model) needs network.backend = "ns3", not {backend!r}',
             )
+        unused = sorted(set(lf.channels or ()) - used) if used is not None else []
+        if unused:
+            raise InputError(
+                f"faults.link.{k}.channels",
+                f"the swarm uses no channel {', '.join(map(str, unused))} (its channels: "
+                f"{', '.join(map(str, sorted(used or ())))})",
+            )
+    crashes: dict[str, int] = {}
+    for k, f in enumerate(section.uav):
+        who = f.id if f.id is not None else (h.ids[h.root] if f.root else None)
+        if f.kind == "crash" and who is not None:
+            if who in crashes:
+                raise InputError(
+                    f"faults.uav.{k}",
+                    f"{who} already crashes in faults.uav.{crashes[who]} (a UAV crashes once)",
+                )
+            crashes[who] = k
     for k, f in enumerate(section.uav):
         where = f"faults.uav.{k}"
         if f.id is not None and f.id not in h.ids:

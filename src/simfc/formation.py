@@ -314,6 +314,11 @@ SPREAD_SHRINK = 0.9  # the lattice spacing's step down when a layer's followers 
 SPREAD_REACH = (0.75, 1.0)
 
 
+def _count(n: int, word: str) -> str:
+    """``n`` ``word`` s, with the plural where it is one (a message's count)."""
+    return f"{n:,} {word}{'' if n == 1 else 's'}"
+
+
 def spread_positions(
     parent: IntArray,
     layer: IntArray,
@@ -380,9 +385,10 @@ def spread_positions(
             if got < len(kids):
                 raise InputError(
                     "swarm",
-                    f"the start formation does not fit: the {len(kids)} followers in "
-                    f"layer {lay} of {len(leads)} leaders find room for {got} inside "
-                    f"their leaders' [r1, r2], {g:.1f} m apart (raise flocking.r2_m, "
+                    f"the start formation does not fit: of the "
+                    f"{_count(len(kids), 'follower')} in layer {lay} (under "
+                    f"{_count(len(leads), 'leader')}), only {got:,} find room inside their "
+                    f"leaders' [r1, r2], {g:.1f} m apart (raise flocking.r2_m, "
                     "lower flocking.r1_m, or give fewer followers per leader or more "
                     "layers)",
                 )

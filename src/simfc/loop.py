@@ -273,9 +273,11 @@ def _fly(sim: Sim, carry: Carry, cmd: FloatArray, gust: FloatArray) -> SwarmStat
         vehicle, sim.params.v_max, s.pos, s.vel, cmd, sim.z_ref, gust - carry.gust, T0
     )
     dead = carry.comms.dead
+    flown = norm_rows(pos - s.pos)
     if np.any(dead):  # a crashed UAV lies on the ground where it fell
         pos[dead] = carry.comms.ground[dead]
         vel[dead] = 0.0
+        flown[dead] = 0.0  # (its fall is not distance flown: D_L, eq. (20))
     w_mean = environment.mean_wind(sim.scenario.wind)
     return SwarmState(
         t=(carry.k + 1) * T0,
@@ -283,7 +285,7 @@ def _fly(sim: Sim, carry: Carry, cmd: FloatArray, gust: FloatArray) -> SwarmStat
         vel=vel,
         omega=dynamics.turn_rate(carry.prev_command, cmd, s.omega, T0),
         energy=s.energy + dynamics.energy_step(vehicle, vel, w_mean + gust, T0),
-        distance=s.distance + norm_rows(pos - s.pos),
+        distance=s.distance + flown,
     )
 
 

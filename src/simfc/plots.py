@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from simfc.errors import InputError, positive_int
+from simfc.errors import InputError, path_arg, positive_int
 from simfc.replay import RunData, load_run
 
 if TYPE_CHECKING:
@@ -419,12 +419,20 @@ def plot_run(
     (default: the folder read). Returns the paths written.
 
     Raises:
-        InputError: not a run or flight folder, or an unknown format.
+        InputError: not a run or flight folder, an unknown format, or a time outside the
+            run's samples.
     """
     bad = [f for f in formats if f not in FORMATS]
     if bad or not formats:
         raise InputError("--format", f"{bad[0] if bad else 'none'!r}: use {', '.join(FORMATS)}")
     data = load_run(run_dir)
+    if times and len(data.t):
+        # the nearest sample to each time: within the samples, half an interval either side
+        half = float(np.diff(data.t).min()) / 2.0 if len(data.t) > 1 else 0.0
+        lo, hi = float(data.t[0]), float(data.t[-1])
+        for x in times:
+            if not (lo - half <= x <= hi + half):  # (NaN too)
+                raise InputError("--times", f"{x:g} s is not within the run ({lo:g} to {hi:g} s)")
     out = Path(out_dir) if out_dir is not None else data.path
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -487,7 +495,9 @@ def add_plot_commands(subparsers: Any) -> None:
         "plot", help="draw the topology snapshots (Figs. 4/5) and distances (PNG, SVG, PDF)"
     )
     p.add_argument("run_dir", type=Path, help=what)
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: the run folder)")
+    p.add_argument(
+        "--out", type=path_arg, default=None, help="output folder (default: the run folder)"
+    )
     p.add_argument(
         "--times",
         type=float,
@@ -510,7 +520,7 @@ def add_plot_commands(subparsers: Any) -> None:
     a = subparsers.add_parser("animate", help="write a GIF of the top view (slide size)")
     a.add_argument("run_dir", type=Path, help=what)
     a.add_argument(
-        "--out", type=Path, default=None, help="the GIF (default: RUN_DIR/animation.gif)"
+        "--out", type=path_arg, default=None, help="the GIF (default: RUN_DIR/animation.gif)"
     )
     a.add_argument("--fps", type=positive_int, default=10, help="frames per second")
     a.add_argument(

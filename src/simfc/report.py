@@ -63,8 +63,12 @@ def claim_lines(metrics: dict[str, Any]) -> list[str]:
             f"AAD < 0.025 m/s for every pair: {'holds' if aad < 0.025 else 'does not hold'}"
             f" (max {aad:.3f} m/s)"
         )
+        within = metrics.get("claims", {}).get("within_r1_r2_after_warmup", True)
         out.append(
-            f"every pair within [r1, r2] after warm-up: "
+            "every pair within [r1, r2] after warm-up: not measured (the run ends within "
+            "metrics.warmup_s)"
+            if within is None
+            else f"every pair within [r1, r2] after warm-up: "
             f"{'holds' if metrics['max_outside_fraction'] == 0 else 'does not hold'} "
             f"(worst pair outside {100 * metrics['max_outside_fraction']:.1f} % of the time)"
         )

@@ -52,7 +52,7 @@ class Claims(BaseModel):
 
     EECR_below_3pct: bool
     AAD_below_0_025: bool = Field(alias="AAD_below_0.025")
-    within_r1_r2_after_warmup: bool
+    within_r1_r2_after_warmup: bool | None  # None: no sample after the warm-up
     no_collisions: bool
 
 
@@ -197,7 +197,8 @@ def summarize(
         "claims": {
             "EECR_below_3pct": eecr_ok,
             "AAD_below_0.025": aad_ok,
-            "within_r1_r2_after_warmup": bool(np.all(outside == 0.0)),
+            # None: no sample after the warm-up (a run no longer than metrics.warmup_s)
+            "within_r1_r2_after_warmup": bool(np.all(outside == 0.0)) if rec.checked else None,
             "no_collisions": len(collisions) == 0,
         },
     }

@@ -496,10 +496,25 @@ def hierarchy_of(scenario: Scenario) -> Hierarchy:
 
 
 def layer_altitudes(section: SwarmSection, depth: int) -> FloatArray:
-    """Altitude of each layer (index 0 is layer 1): as given, then ``layer_step_m`` lower each."""
+    """Altitude of each layer (index 0 is layer 1): as given, then ``layer_step_m`` lower each.
+
+    Raises:
+        InputError: a layer below the given ones would fly at or below the ground (z = 0,
+            where a crashed UAV lies); given altitudes may be below it (a valley under the
+            take-off point), a step that takes a deep tree underground is a mistake.
+    """
     given = list(section.layer_altitude_m or [100.0])
+    named = len(given)
     while len(given) < depth:
         given.append(given[-1] - section.layer_step_m)
+    for k in range(named, depth):
+        if given[k] <= 0.0:
+            raise InputError(
+                "swarm.layer_step_m",
+                f"{section.layer_step_m:g} m a layer puts layer {k + 1} of {depth} at "
+                f"{given[k]:g} m, at or below the ground (z = 0); give a smaller step, the "
+                "layers' altitudes (swarm.layer_altitude_m) or fewer layers",
+            )
     return np.asarray(given[:depth], dtype=np.float64)
 
 

@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from simfc.errors import InputError, positive_int
+from simfc.errors import InputError, path_arg, positive_int
 from simfc.replay import RunData, is_flight_folder, is_run_folder, load_run
 from simfc.results import atomic_file
 
@@ -338,7 +338,7 @@ def add_view_command(subparsers: Any) -> None:
         type=Path,
         help="a run folder (simfc run), a field flight folder (simfc swarm up) or a sweep folder",
     )
-    p.add_argument("--out", type=Path, default=None, help="the page (default: DIR/view.html)")
+    p.add_argument("--out", type=path_arg, default=None, help="the page (default: DIR/view.html)")
     p.add_argument(
         "--max-points",
         type=positive_int,

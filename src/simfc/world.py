@@ -82,7 +82,7 @@ def build_world(scenario: Scenario) -> World:
     check_memory(scenario)  # before the hierarchy: a swarm too big for memory fails here
     h = hierarchy_of(scenario)
     duration = run_duration_s(scenario, tr)
-    faults.check(scenario.faults, h, duration, scenario.network.backend)
+    faults.check(scenario.faults, h, duration, scenario.network.backend, scenario.network.channel)
     alt = layer_altitudes(scenario.swarm, h.depth)
     return World(
         scenario=scenario,

@@ -415,6 +415,10 @@ BAD_SWEEPS = {
         "bogus: unknown key",
     ),
     "unknown base": ('base = "nope"\n[grid]\n"timing.T22_s" = [1]', "base: 'nope' is neither"),
+    "base not a scenario": (  # (the sweep file itself)
+        'base = "sweep.toml"\n[grid]\n"timing.T22_s" = [1]',
+        "sweep.toml is not a valid scenario: ",
+    ),
     "bad value": (
         'base = "tiny.toml"\n[grid]\n"timing.T21_s" = [1, 9]',
         "timing: T21_s (9.0) must not exceed T22_s (5.0) (in the run timing.T21_s=9",

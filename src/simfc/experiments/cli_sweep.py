@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from simfc.errors import positive_int
+from simfc.errors import path_arg, positive_int
 
 EXIT_INPUT = 2
 EXIT_FAILED = 1
@@ -31,7 +31,9 @@ def add_sweep_command(subparsers: Any) -> argparse.ArgumentParser:
         "resumes. Results: DIR/results.parquet.",
     )
     p.add_argument("sweep", type=Path, help="the sweep file (TOML: base, seeds, [grid])")
-    p.add_argument("--out", type=Path, default=None, help="sweep folder (default: runs/sweep-NAME)")
+    p.add_argument(
+        "--out", type=path_arg, default=None, help="sweep folder (default: runs/sweep-NAME)"
+    )
     where = p.add_mutually_exclusive_group()
     where.add_argument(
         "--workers",

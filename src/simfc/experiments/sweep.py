@@ -311,8 +311,10 @@ def expand(spec: SweepSpec) -> list[RunItem]:
     _check_keys(list(grid), "grid")
     try:
         base_seed = scn.load(spec.base).scenario.seed
-    except InputError as exc:
-        raise InputError("base" if exc.field == "scenario" else exc.field, exc.reason) from None
+    except InputError as exc:  # the base file's own field, named with the file
+        if exc.field == "scenario":
+            raise InputError("base", exc.reason) from None
+        raise InputError("base", f"{spec.base} is not a valid scenario: {exc}") from None
     text = base_text(spec.base)
     seeds = spec.seeds if spec.seeds is not None else [base_seed]
     items: list[RunItem] = []
@@ -413,30 +415,38 @@ def run_many(
     Returns:
         The results table: one row per finished item, in the order of ``items``.
     """
+    own = None  # an executor made here, closed here
     if executor is None:
         check_executor_args(workers, dask_address)  # before anything is written
+        if dask_address is not None:  # an unreachable scheduler fails before it, too
+            own = make_executor(workers, dask_address)
     out = Path(out_dir)
     runs: dict[str, RunItem] = {}
     for x in items:
         it = _as_item(x)
         runs.setdefault(it.key, it)
     order = list(runs)
-    out.mkdir(parents=True, exist_ok=True)
-    with Ledger(out / LEDGER_NAME) as ledger:
-        status = ledger.statuses()
-        todo = [
-            runs[k] for k in order if k not in status or (retry_failed and status[k] == "failed")
-        ]
-        if not todo and progress:
-            print(f"all {len(order)} runs already finished in {out}", file=sys.stderr)
-        if todo:
-            ex = executor if executor is not None else make_executor(workers, dask_address)
-            try:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with Ledger(out / LEDGER_NAME) as ledger:
+            status = ledger.statuses()
+            todo = [
+                runs[k]
+                for k in order
+                if k not in status or (retry_failed and status[k] == "failed")
+            ]
+            if not todo and progress:
+                print(f"all {len(order)} runs already finished in {out}", file=sys.stderr)
+            if todo:
+                if executor is None and own is None:
+                    own = make_executor(workers, dask_address)
+                ex = executor if executor is not None else own
+                assert ex is not None
                 _execute(ledger, ex, todo, len(order) - len(todo), progress, batch_size)
-            finally:
-                if executor is None:
-                    ex.close()
-        rows = ledger.rows(order)
+            rows = ledger.rows(order)
+    finally:
+        if own is not None:
+            own.close()
     table = results_table(rows, runs)
     write_table(table, out / RESULTS_NAME)
     return table

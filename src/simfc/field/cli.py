@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from simfc.errors import InputError, add_overrides, non_negative_number, positive_number
+from simfc.errors import InputError, add_overrides, non_negative_number, path_arg, positive_number
 from simfc.field.frames import DEFAULT_REF, Reference
 
 DEFAULT_RADIO = "udp://239.255.76.67:14650"
@@ -155,7 +155,9 @@ def add_field_commands(subparsers: Any) -> None:
     up.add_argument(
         "--radio-base", default="127.0.0.1:14650", help="unicast HOST:PORT, UAV i at port + i"
     )
-    up.add_argument("--out", type=Path, default=None, help="run folder (default runs/field-NAME)")
+    up.add_argument(
+        "--out", type=path_arg, default=None, help="run folder (default runs/field-NAME)"
+    )
     up.add_argument(
         "--duration",
         type=positive_number,
@@ -200,7 +202,7 @@ def add_field_commands(subparsers: Any) -> None:
 
     m = subparsers.add_parser("metrics", help="metrics.json from a field flight log")
     m.add_argument("flight_log", type=Path, help="flight.parquet, a run folder, or an agent log")
-    m.add_argument("--out", type=Path, required=True, help="folder to write metrics.json into")
+    m.add_argument("--out", type=path_arg, required=True, help="folder to write metrics.json into")
 
 
 # --------------------------------------------------------------------------- commands
