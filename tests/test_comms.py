@@ -347,6 +347,9 @@ def test_ping_bursts_cost_status_broadcasts_on_the_period_timeline() -> None:
                     "scenario.duration_s=10",
                     f"network.channel.burst_timeline={str(timeline).lower()}",
                     *PAPER_SCHEME,
+                    # (the statuses on the period's tick, as Algorithm 2 prints them: changes
+                    # sent at once leave off the burst, and the test is of the channel's)
+                    "protocol.changes_at_once=false",
                 ],
             )
         ).metrics

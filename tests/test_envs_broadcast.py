@@ -23,7 +23,11 @@ from simfc.results import metrics_json
 
 SHORT = ["scenario.duration_s=5"]
 MEDIUM = ["scenario.duration_s=20"]
-PRINTED = ["protocol.status_drift_m=0", "protocol.status_repeats=0"]  # Algorithm 2 as printed
+PRINTED = [  # Algorithm 2 as printed
+    "protocol.status_drift_m=0",
+    "protocol.status_repeats=0",
+    "protocol.changes_at_once=false",
+]
 
 
 def run_metrics(scenario: str, overrides: list[str], seed: int) -> dict:

@@ -75,7 +75,7 @@ def test_state_change_is_sent_at_once_then_T21_until_steady() -> None:
     # omega steps from 0 to 0.2 rad/s at t = 12.3 s and stays (a turn of constant rate)
     sent, st = run_leader(
         timing,
-        ProtocolSection(status_repeats=0),  # Algorithm 2 as printed
+        ProtocolSection(status_repeats=0, changes_at_once=False),  # Algorithm 2 as printed
         lambda t: 10.0,
         lambda t: 0.2 if t >= 12.3 - 1e-9 else 0.0,
         40.0,
@@ -90,6 +90,41 @@ def test_state_change_is_sent_at_once_then_T21_until_steady() -> None:
     steady = math.ceil(40.0 / 5.0)
     assert steady <= len(sent) <= steady + 2
     assert int(st.changes[0]) == 1
+
+
+def _two_steps(proto: ProtocolSection, slow: float = 1.0) -> list[float]:
+    """A leader cruising at 10 m/s that speeds up to 12 m/s at 10 s and to 14 m/s at 11 s
+    (T21 = 3 s, T22 = 5 s, no copies): its status send times; ``slow``: its beacons' slowdown
+    (the busy ratio its radio measured, :func:`protocol.congestion_step`)."""
+    timing = TimingSection(T0_s=T0, T21_s=3.0, T22_s=5.0)
+    st = protocol.init(
+        timing, proto, np.array([True]), np.array([10.0]), np.array([0.0]),
+        np.random.default_rng(0),
+    )  # fmt: skip
+    st = replace(st, slow=np.array([slow]))
+    sent = []
+    for k in range(round(20.0 / T0)):
+        t = k * T0
+        v = 10.0 + 2.0 * (t >= 10.0 - 1e-9) + 2.0 * (t >= 11.0 - 1e-9)
+        st, send = protocol.leader_step(timing, proto, st, t, np.array([v]), np.array([0.0]))
+        if send[0]:
+            sent.append(round(t, 6))
+    return sent
+
+
+def test_a_change_on_t21_is_sent_at_once_unless_the_channel_is_congested() -> None:
+    """The first change (on T22) goes at once in every case and puts the leader on T21; the
+    second, 1 s later: at once by default, at the T21 tick (13 s) as Algorithm 2 prints it
+    (``changes_at_once = false``) and on a channel that slows the beacons twofold."""
+    at_once = _two_steps(ProtocolSection(status_repeats=0))
+    printed = _two_steps(ProtocolSection(status_repeats=0, changes_at_once=False))
+    busy = _two_steps(ProtocolSection(status_repeats=0), slow=protocol.AT_ONCE_SLOW_MAX)
+    assert 10.0 in at_once and 10.0 in printed and 10.0 in busy
+    assert 11.0 in at_once and 14.0 in at_once  # then T21 from the second change
+    assert 11.0 not in printed and 13.0 in printed  # the T21 tick from the first
+    assert busy == printed
+    # below the slowdown's bound a change still goes at once
+    assert _two_steps(ProtocolSection(status_repeats=0), slow=1.5) == at_once
 
 
 def test_small_changes_below_threshold_do_not_trigger() -> None:
@@ -587,3 +622,22 @@ def test_the_simulators_statuses_carry_what_the_drift_test_compared() -> None:
     with_drift = fly(["protocol.status_repeats=0"])
     printed = fly(["protocol.status_repeats=0", "protocol.status_drift_m=0"])
     assert with_drift > printed
+
+
+def test_a_change_pays_at_once_only_while_the_fix_is_better_than_the_wait() -> None:
+    """Waiting for the T21 tick costs ``speed_threshold * T21`` (1 m/s x 3 s = 3 m) of the
+    followers' extrapolation; a status at once carries the leader's fix, ``sqrt(2) sigma``
+    jumpy: the default receiver and 1 m of noise send at once, 3 m and the paper's poor
+    20 m / 10 m receiver wait (and a longer T21 lets noisier fixes pay)."""
+    timing, proto = TimingSection(T0_s=T0, T21_s=3.0, T22_s=5.0), ProtocolSection()
+    assert protocol.changes_pay(proto, timing, 0.5)
+    assert protocol.changes_pay(proto, timing, 1.0)
+    assert not protocol.changes_pay(proto, timing, 3.0)
+    assert not protocol.changes_pay(proto, timing, 10.0)
+    assert protocol.changes_pay(proto, TimingSection(T0_s=T0, T21_s=5.0, T22_s=5.0), 3.0)
+    assert not protocol.changes_pay(ProtocolSection(changes_at_once=False), timing, 0.0)
+    noisy = protocol.init(
+        timing, proto, np.array([True]), np.array([10.0]), np.array([0.0]),
+        np.random.default_rng(0), gnss_noise_m=10.0,
+    )  # fmt: skip
+    assert not noisy.at_once[0]

@@ -172,6 +172,7 @@ class Comms(FaultsMixin):
                 speed[a:b],
                 state.omega[a:b],
                 stream(s.scenario.seed, "protocol"),
+                gnss_noise_m=s.sensing.gnss.noise_sigma_m if s.sensing.mode == "realistic" else 0.0,
             )
             for s, a, b in zip(scenarios, self.off[:-1], self.off[1:], strict=True)
         ]

@@ -26,6 +26,7 @@ unsynchronised devices do. The same functions serve a field agent with ``n = 1``
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -39,6 +40,8 @@ IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
 EPS = 1e-9
+# on a channel busy enough to slow the beacons this much, a change on T21 waits for its tick
+AT_ONCE_SLOW_MAX = 2.0
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,8 @@ class ProtocolState:
             control period (``protocol.status_repeats``).
         slow: ``(n,)`` the factor (>= 1) on each UAV's beacon periods, from the busy ratio
             its radio measures (:func:`congestion_step`; 1: not slowed).
+        at_once: ``(n,)`` a change seen on T21 is sent at once, not at the T21 tick
+            (:func:`changes_pay`; while the channel is not congested, ``AT_ONCE_SLOW_MAX``).
     """
 
     status_due: FloatArray
@@ -78,6 +83,7 @@ class ProtocolState:
     ref_t: FloatArray
     repeats_left: NDArray[np.int64]
     slow: FloatArray
+    at_once: BoolArray
 
 
 @dataclass(frozen=True)
@@ -113,8 +119,12 @@ def init(
     omega: FloatArray,
     rng: np.random.Generator,
     t0: float = 0.0,
+    gnss_noise_m: float = 0.0,
 ) -> ProtocolState:
-    """Timers at start-up: leaders broadcast at once (line 5), others start at a random phase."""
+    """Timers at start-up: leaders broadcast at once (line 5), others start at a random phase.
+
+    ``gnss_noise_m``: the white noise of the UAVs' fixes (m an axis; 0: exact), which decides
+    whether a change on T21 pays to be sent at once (:func:`changes_pay`)."""
     n = len(is_leader)
     status_due = np.where(is_leader, t0, np.inf)
     location_due = t0 + rng.random(n) * timing.T1_s
@@ -137,6 +147,23 @@ def init(
         ref_t=np.full(n, np.nan),
         repeats_left=np.zeros(n, dtype=np.int64),
         slow=np.ones(n),
+        at_once=np.full(n, changes_pay(protocol, timing, gnss_noise_m)),
+    )
+
+
+def changes_pay(protocol: ProtocolSection, timing: TimingSection, gnss_noise_m: float) -> bool:
+    """Is a change of state seen on T21 worth a status at once (``protocol.changes_at_once``)?
+
+    Waiting for the T21 tick leaves the followers extrapolating a velocity up to
+    ``speed_threshold_mps`` off for up to ``T21``: ``speed_threshold_mps * T21`` of error (3 m
+    by default). A status at once replaces it with the leader's own estimate, whose fix
+    jumps by ``sqrt(2) * gnss_noise_m`` from one fix to the next: worth it only while that is
+    smaller. The default receivers (0.5 m) and 1 m of noise send at once; 3 m or more (the
+    campaign's 7 m / 3 m, 10 m / 5 m and 20 m / 10 m receivers) wait, as Algorithm 2 does
+    (the 20 m / 10 m circle collided in 3 of 20 runs with every change at once, none
+    without)."""
+    return protocol.changes_at_once and (
+        math.sqrt(2.0) * gnss_noise_m < protocol.speed_threshold_mps * timing.T21_s
     )
 
 
@@ -205,8 +232,10 @@ def leader_step(
         changed = changed | drifted
     due = leader & (t + EPS >= st.status_due)
     on_long = st.status_period >= timing.T22_s - EPS
-    # a change while on T22, or a drift on either period: send at once
-    immediate = leader & ~due & ((on_long & changed) | drifted)
+    # a change while on T22 (or on either, protocol.changes_at_once), or a drift on either
+    # period: send at once
+    at_once = on_long | (st.at_once & (st.slow < AT_ONCE_SLOW_MAX))
+    immediate = leader & ~due & ((at_once & changed) | drifted)
     timed = due | immediate
     period = np.where(timed, np.where(changed, timing.T21_s, timing.T22_s), st.status_period)
     # a change's status goes out again, one control period later, status_repeats times (a

@@ -334,6 +334,9 @@ class ProtocolSection(_Model):
     change of state (0: never, the paper's Algorithm 2); a status sent on a change goes out
     again at the next ``status_repeats`` control periods (0: once, the paper's; statuses are
     never acknowledged; ``docs/model.md``, "Statuses on drift").
+    ``changes_at_once``: a leader on T21 that sees its state change beyond the thresholds
+    sends its status at once, as on T22 (false: at its next T21 tick, the paper's Algorithm
+    2; ``docs/model.md``, "Changes at once").
     Where a UAV's radio measures its channel busier than ``beacon_busy_target`` (the
     ``channel`` backend's busy ratio), its beacon periods stretch by a factor that integrates
     ``busy / target`` (:func:`simfc.protocol.congestion_step`; 0: never; ``docs/model.md``,
@@ -348,6 +351,7 @@ class ProtocolSection(_Model):
     beacon_on_demand: bool = True
     status_request_s: lim.PeriodOrZero = 2.0
     status_drift_m: lim.MetresOrZero = 3.0
+    changes_at_once: bool = True
     status_repeats: Annotated[int, Field(ge=0, le=5)] = 1
     beacon_busy_target: lim.BusyRatio = 0.5
     status_bytes: lim.Payload = 57

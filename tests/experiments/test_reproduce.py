@@ -114,6 +114,7 @@ def test_bad_reproduce_input_is_one_line(tmp_path: Path, simfc_cli: Any) -> None
         ["table9"],
         ["--seeds", "0"],
         ["table4", "--controllers", "simfc,nope"],
+        ["table4", "--controllers", ","],
         ["--backend", "carrier-pigeon"],
     ):
         p = simfc_cli("reproduce", *args, "--out", str(tmp_path / "o"))
@@ -148,6 +149,26 @@ def test_bad_study_input_is_one_line(
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
     assert start in lines[0], lines[0]  # the field, then the reason
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("which", ["table2", "resilience"])
+def test_an_unreachable_scheduler_leaves_no_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, which: str
+) -> None:
+    """``--dask`` to a scheduler nobody listens on: one InputError, and neither the folder nor
+    its ledger is left behind (the connection is made before anything is written)."""
+    pytest.importorskip("distributed")
+    import functools
+
+    from simfc.errors import InputError
+    from simfc.experiments import executors
+
+    quick = functools.partial(executors.DaskExecutor, timeout_s=0.5)
+    monkeypatch.setattr(executors, "DaskExecutor", quick)
+    out = tmp_path / "o"
+    with pytest.raises(InputError, match="cannot reach the scheduler"):
+        reproduce(which, seeds=1, out=out, dask_address="tcp://127.0.0.1:1", progress=False)
     assert not out.exists()
 
 
@@ -187,8 +208,16 @@ def test_the_report_names_the_separation_scheme(rep) -> None:  # type: ignore[no
     assert paper_line.startswith("Separation: the paper's scheme") and "2 m = r1" in paper_line
     # the leaders' statuses beyond Algorithm 2's, as the runs' protocol section has them
     assert "on a drift of 3 m from eq. (9), a change's status sent twice" in text
-    printed = separation_line(["protocol.status_drift_m=0", "protocol.status_repeats=0"])
+    assert "a change sent at once on T21 too" in text
+    printed = separation_line(
+        [
+            "protocol.status_drift_m=0",
+            "protocol.status_repeats=0",
+            "protocol.changes_at_once=false",
+        ]
+    )
     assert "drift of" not in printed and "sent twice" not in printed
+    assert "at once on T21 too" not in printed
     assert "a drift of 5 m" in separation_line(["protocol.status_drift_m=5"])
     assert "sent 3 times" in separation_line(["protocol.status_repeats=2"])
     assert "beacons slowed on a channel busier than 0.5" in text

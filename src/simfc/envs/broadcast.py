@@ -177,7 +177,8 @@ class Algorithm2Rule:
     Call :meth:`reset` after the env's reset, then ``rule()`` before each step for the
     ``(R, L)`` action. Its timers start as ``simfc run``'s, so flying its actions gives the
     metrics of ``simfc run`` with the same T21/T22 (``timing.T21_s``, ``timing.T22_s``) and
-    Algorithm 2 as printed (``protocol.status_drift_m = 0``, ``protocol.status_repeats = 0``).
+    Algorithm 2 as printed (``protocol.status_drift_m = 0``, ``protocol.status_repeats = 0``,
+    ``protocol.changes_at_once = false``).
     """
 
     def __init__(self, core: BroadcastCore, T21_s: float | None = None, T22_s: float | None = None):
@@ -198,7 +199,9 @@ class Algorithm2Rule:
         T22 = np.broadcast_to(
             np.asarray(self.periods.T22_s, dtype=np.float64), self.st.status_due.shape
         )
-        self.st = replace(self.st, status_period=T22.copy())
+        # (Algorithm 2 as printed: a change on T21 waits for the tick)
+        at_once = np.zeros(self.st.status_due.shape, dtype=bool)
+        self.st = replace(self.st, status_period=T22.copy(), at_once=at_once)
 
     def __call__(self) -> NDArray[np.int8]:
         ep = self.core.episodes
@@ -206,9 +209,12 @@ class Algorithm2Rule:
         s = ep.carry.state
         speed = np.hypot(s.vel[:, 0], s.vel[:, 1])
         t = ep.carry.k * ep.sim.T0
-        # Algorithm 2 as printed: no copies of a change's status (and no drift test, which
-        # needs the leaders' position estimates of the step to come)
-        section = ep.sim.scenario.protocol.model_copy(update={"status_repeats": 0})
+        # Algorithm 2 as printed: no copies of a change's status, a change on T21 at the next
+        # tick (and no drift test, which needs the leaders' position estimates of the step
+        # to come)
+        section = ep.sim.scenario.protocol.model_copy(
+            update={"status_repeats": 0, "changes_at_once": False}
+        )
         self.st, send = protocol.leader_step(self.periods, section, self.st, t, speed, s.omega)
         return send[self.core.rows].reshape(self.core.R, self.core.L).astype(np.int8)
 

@@ -232,6 +232,8 @@ def run_keyed(
             progress=progress,
             batch_size=BATCH_SIZE,
         )
+    # (made here, after the runs: an unreachable scheduler leaves no folder behind)
+    out.mkdir(parents=True, exist_ok=True)
     with Ledger(out / LEDGER_NAME) as ledger:
         ledger_rows = ledger.rows(list(key_of.values()))
         rows = {row.key: row.metrics_dict() for row in ledger_rows}
@@ -287,6 +289,8 @@ def reproduce(
         )
     check_executor_args(workers, dask_address)
     check_out_dir(out, REPRODUCTION_FILES)
+    if controllers is not None and not controllers:
+        raise InputError("--controllers", "names no controller (give e.g. simfc,apf-lf)")
     ctrls = controllers or ["simfc", "apf-lf"]
     for name in ctrls:
         ctrl_registry.spec(name)
@@ -322,8 +326,8 @@ def reproduce(
     if which in ("table6", "all"):
         runs += paper.table6_runs(seed_list, extra)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     results, failed, runs = run_keyed(runs, out, workers, dask_address, progress)
+    out.mkdir(parents=True, exist_ok=True)  # (after the runs: see run_keyed)
     tables: dict[str, paper.Table] = {}
     if which in ("table2", "all"):
         tables["table2"], tables["table2_totals"] = paper.table2(results, runs)
@@ -385,8 +389,8 @@ def _study(which: str, a: StudyArgs) -> Reproduction:
         planned = resilience.runs(a.seeds, a.extra)
     else:
         planned = sensitivity.runs(a.seeds, extra=a.extra)
-    a.out.mkdir(parents=True, exist_ok=True)
     results, failed, runs = run_keyed(planned, a.out, a.workers, a.dask_address, a.progress)
+    a.out.mkdir(parents=True, exist_ok=True)  # (after the runs: see run_keyed)
     header = f"{len(a.seeds)} seeds"
     if which == "layers":
         rows = layers.summarise(results, runs)
@@ -476,8 +480,9 @@ def separation_line(overrides: list[str]) -> str:
         "flocking.threat_scope=siblings --set network.channel.channel_plan=per-cluster --set "
         "network.tick_spread_s=0 (and --set protocol.status_request_s=0 --set "
         "protocol.status_drift_m=0 --set protocol.status_repeats=0 --set "
-        "protocol.beacon_busy_target=0: Algorithm 2 without status requests, statuses on "
-        "drift, copies of a change's status or slowed beacons)."
+        "protocol.changes_at_once=false --set protocol.beacon_busy_target=0: Algorithm 2 "
+        "without status requests, statuses on drift, copies of a change's status, changes "
+        "sent at once on T21 or slowed beacons)."
     )
 
 
@@ -491,6 +496,8 @@ def _statuses(p: ProtocolSection) -> str:
     if p.status_repeats > 0:
         times = "twice" if p.status_repeats == 1 else f"{p.status_repeats + 1} times"
         parts.append(f"a change's status sent {times}")
+    if p.changes_at_once:
+        parts.append("a change sent at once on T21 too")
     if p.beacon_busy_target > 0:
         parts.append(f"beacons slowed on a channel busier than {p.beacon_busy_target:g}")
     return "; " + ", ".join(parts) if parts else ""

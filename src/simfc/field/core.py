@@ -400,6 +400,7 @@ class AgentCore:
             np.array([self.omega]),
             self._rng_protocol,
             t0,
+            gnss_noise_m=self.sc.sensing.gnss.noise_sigma_m,
         )
 
     def due(
