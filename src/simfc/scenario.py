@@ -335,8 +335,10 @@ class ProtocolSection(_Model):
     again at the next ``status_repeats`` control periods (0: once, the paper's; statuses are
     never acknowledged; ``docs/model.md``, "Statuses on drift").
     ``changes_at_once``: a leader on T21 that sees its state change beyond the thresholds
-    sends its status at once, as on T22 (false: at its next T21 tick, the paper's Algorithm
-    2; ``docs/model.md``, "Changes at once").
+    sends its status at once, as on T22, where its fix is better than the wait
+    (:func:`simfc.protocol.changes_pay`) and its channel does not slow its beacons twofold
+    (false: at its next T21 tick, the paper's Algorithm 2; ``docs/model.md``, "Changes at
+    once").
     Where a UAV's radio measures its channel busier than ``beacon_busy_target`` (the
     ``channel`` backend's busy ratio), its beacon periods stretch by a factor that integrates
     ``busy / target`` (:func:`simfc.protocol.congestion_step`; 0: never; ``docs/model.md``,

@@ -209,12 +209,10 @@ class Algorithm2Rule:
         s = ep.carry.state
         speed = np.hypot(s.vel[:, 0], s.vel[:, 1])
         t = ep.carry.k * ep.sim.T0
-        # Algorithm 2 as printed: no copies of a change's status, a change on T21 at the next
-        # tick (and no drift test, which needs the leaders' position estimates of the step
-        # to come)
-        section = ep.sim.scenario.protocol.model_copy(
-            update={"status_repeats": 0, "changes_at_once": False}
-        )
+        # Algorithm 2 as printed: no copies of a change's status (a change on T21 at the next
+        # tick: the timers' at_once, reset; no drift test, which needs the leaders' position
+        # estimates of the step to come)
+        section = ep.sim.scenario.protocol.model_copy(update={"status_repeats": 0})
         self.st, send = protocol.leader_step(self.periods, section, self.st, t, speed, s.omega)
         return send[self.core.rows].reshape(self.core.R, self.core.L).astype(np.int8)
 
