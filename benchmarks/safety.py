@@ -161,6 +161,7 @@ POOR_GNSS = [
     "wind.mean_mps=10",
     "wind.gust_sigma_mps=3",
 ]
+BAR = 0.01  # the bar: every pair inside [r1, r2] in >= 99 % of its samples
 # cases judged on collisions only: clusters that start apart by design, and 20 m fixes
 COLLISIONS_ONLY = {
     "crossing clusters",
@@ -216,6 +217,8 @@ def run_case(
     coll = sum(r.metrics["collisions"] for r in results)
     seps = [r.metrics["min_separation"] for r in results if r.metrics["min_separation"] is not None]
     outside = max(r.metrics["max_outside_fraction"] for r in results)
+    # the bar per run (a max over 20 runs is one seed's figure): pairs outside > 1 %
+    strays = [sum(p["outside_fraction"] > BAR for p in r.metrics["pairs"]) for r in results]
     acm = sum(r.metrics["ACM"] for r in results) / len(results)
     beacons = sum(r.metrics["messages"].get("beacon", {}).get("messages", 0) for r in results)
     control = sum(r.metrics["control_messages"] for r in results)
@@ -226,6 +229,8 @@ def run_case(
         "collisions": coll,
         "min_sep": min(seps) if seps else float("nan"),
         "outside": outside,
+        "stray_runs": sum(k > 0 for k in strays),
+        "stray_pairs": sum(strays),
         "ACM": acm,
         "beacons": beacons,
         "control": control,
@@ -245,6 +250,8 @@ def merge(parts: list[dict[str, Any]]) -> dict[str, Any]:
         "collisions": sum(p["collisions"] for p in parts),
         "min_sep": min(p["min_sep"] for p in parts),
         "outside": max(p["outside"] for p in parts),
+        "stray_runs": sum(p["stray_runs"] for p in parts),
+        "stray_pairs": sum(p["stray_pairs"] for p in parts),
         "ACM": sum(p["ACM"] * p["runs"] for p in parts) / runs,
         "beacons": sum(p["beacons"] for p in parts),
         "control": sum(p["control"] for p in parts),
@@ -274,9 +281,13 @@ def main() -> None:
     for name, base, ov in cases:
         for part in [[s] for s in seeds] if a.large else [seeds]:
             jobs.append((name, base, ov, part, duration, a.scheme, a.set))
-    print(f"scheme {a.scheme}; outside = worst pair's fraction outside [r1, r2] after warm-up")
+    print(
+        f"scheme {a.scheme}; outside = worst pair's fraction outside [r1, r2] after warm-up; "
+        f"strays = runs / pairs outside more than {BAR:.0%} of the time"
+    )
     print(
         f"{'case':28s} {'n':>5s} {'runs':>4s} {'coll':>4s} {'min sep':>8s} {'outside':>8s} "
+        f"{'strays':>7s} "
         f"{'ACM':>8s} {'beacons':>8s} {'wall':>7s}"
     )
     total = 0
@@ -291,10 +302,11 @@ def main() -> None:
                 print(f"{r['case']:28s} refused: {r['refused']}", flush=True)
                 continue
             total += r["collisions"]
-            ok = r["collisions"] == 0 and (r["outside"] <= 0.01 or r["case"] in COLLISIONS_ONLY)
+            ok = r["collisions"] == 0 and (r["outside"] <= BAR or r["case"] in COLLISIONS_ONLY)
             print(
                 f"{r['case']:28s} {r['n']:5d} {r['runs']:4d} {r['collisions']:4d} "
-                f"{r['min_sep']:8.2f} {r['outside']:8.4f} {r['ACM']:8.1f} "
+                f"{r['min_sep']:8.2f} {r['outside']:8.4f} "
+                f"{str(r['stray_runs']) + '/' + str(r['stray_pairs']):>7s} {r['ACM']:8.1f} "
                 f"{r['beacons'] / max(r['control'], 1):8.1%} {r['wall_s']:6.0f}s "
                 f"{'ok' if ok else 'FAIL'}",
                 flush=True,
