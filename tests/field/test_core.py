@@ -219,3 +219,29 @@ def test_a_field_leader_sends_its_status_when_it_drifts_off_its_last_one() -> No
     first = round(1.0 + math.floor(1.5 / T0 + 1e-9) * T0 + T0, 6)
     assert statuses(True) == pytest.approx([0.0, first, first + T0])
     assert statuses(False) == [0.0]  # T22 = 5 s: nothing more before 4 s
+
+
+@pytest.mark.parametrize(("noise_m", "at_once"), [(0.5, True), (10.0, False)])
+def test_a_field_leader_sends_a_change_on_t21_at_once_where_its_fix_pays(
+    noise_m: float, at_once: bool
+) -> None:
+    """The field core's leader runs the simulator's changes-at-once rule on its own receiver:
+    it speeds up by 2 m/s at 1 s (a change on T22, sent at once, T21 from then) and again at
+    1.5 s, on T21. With the default receiver's 0.5 m of noise that second change goes out at
+    once; with 10 m it waits for the T21 tick, as Algorithm 2 prints it (no copies here)."""
+    raw = {**RAW, "flocking": {**RAW["flocking"], "controller": "simfc"}}
+    sensing_raw = dict(raw.get("sensing", {}))
+    sensing_raw["gnss"] = {**sensing_raw.get("gnss", {}), "noise_sigma_m": noise_m}
+    sc = validate({**raw, "sensing": sensing_raw, "protocol": {"status_repeats": 0}})
+    T0, T21 = sc.timing.T0_s, sc.timing.T21_s
+    lead = AgentCore(sc, 0)  # L11
+    lead.start_protocol(0.0, 10.0)
+    assert bool(lead.proto.at_once[0]) is at_once
+    sent = []
+    for k in range(round((1.5 + T21) / T0)):
+        t = k * T0
+        speed = 10.0 + 2.0 * (t >= 1.0 - 1e-9) + 2.0 * (t >= 1.5 - 1e-9)
+        if any(m.kind == MsgKind.STATUS for m in lead.due(t, speed, False)):
+            sent.append(round(t, 6))
+    assert sent[:2] == [0.0, 1.0]
+    assert sent[2] == pytest.approx(1.5 if at_once else 1.0 + T21)
