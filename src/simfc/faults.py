@@ -68,8 +68,6 @@ def check(
     asked of another backend (one line)."""
     used = None
     if channels is not None and any(lf.channels for lf in section.link):
-        from simfc.network.topology import RadioTopology
-
         topo = RadioTopology.build(h, channels)
         used = {topo.backbone_channel, *topo.ap_channel[topo.ap_channel >= 0].tolist()}
     for k, lf in enumerate(section.link):
@@ -85,20 +83,19 @@ def check(
                 f"the swarm uses no channel {', '.join(map(str, unused))} (its channels: "
                 f"{', '.join(map(str, sorted(used or ())))})",
             )
-    crashes: dict[str, int] = {}
-    for k, f in enumerate(section.uav):
-        who = f.id if f.id is not None else (h.ids[h.root] if f.root else None)
-        if f.kind == "crash" and who is not None:
-            if who in crashes:
-                raise InputError(
-                    f"faults.uav.{k}",
-                    f"{who} already crashes in faults.uav.{crashes[who]} (a UAV crashes once)",
-                )
-            crashes[who] = k
+    crashes: dict[str, int] = {}  # the entry that crashes each named UAV
     for k, f in enumerate(section.uav):
         where = f"faults.uav.{k}"
         if f.id is not None and f.id not in h.ids:
             raise InputError(f"{where}.id", f"no UAV called {f.id!r} in this swarm")
+        who = f.id if f.id is not None else (h.ids[h.root] if f.root else None)
+        if f.kind == "crash" and who is not None:
+            if who in crashes:
+                raise InputError(
+                    where,
+                    f"{who} already crashes in faults.uav.{crashes[who]} (a UAV crashes once)",
+                )
+            crashes[who] = k
         if f.random_leader_layer is not None and not len(
             leaders_of_layer(h, f.random_leader_layer)
         ):

@@ -140,6 +140,7 @@ def test_sensitivity_study_runs_its_ns3_points_over_the_first_ns3_seeds(
         runs: list[paper.Run], out: Path, workers: int | None = None, *_: Any
     ) -> tuple[dict[str, dict[str, Any]], list[str], list[paper.Run]]:
         calls.append((list(runs), workers))
+        out.mkdir(parents=True, exist_ok=True)  # (as run_keyed makes its folder)
         metrics = {"pings_sent": 800, "NTAD": 200.0}
         return {r.key: {"NLP": _fake_nlp(r.labels), **metrics} for r in runs}, [], list(runs)
 

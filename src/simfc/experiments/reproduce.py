@@ -210,7 +210,8 @@ def run_keyed(
     dask_address: str | None = None,
     progress: bool = True,
 ) -> tuple[dict[str, dict[str, Any]], list[str], list[paper.Run]]:
-    """Run ``runs`` (one per distinct key) through the ledger in ``out``.
+    """Run ``runs`` (one per distinct key) through the ledger in ``out``, which it makes
+    (after connecting to a scheduler: an unreachable one leaves no folder behind).
 
     Returns the metrics of the finished runs by run key, the errors of the failed ones, and
     the distinct runs.
@@ -232,8 +233,7 @@ def run_keyed(
             progress=progress,
             batch_size=BATCH_SIZE,
         )
-    # (made here, after the runs: an unreachable scheduler leaves no folder behind)
-    out.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)  # (run_many made it, unless nothing was to run)
     with Ledger(out / LEDGER_NAME) as ledger:
         ledger_rows = ledger.rows(list(key_of.values()))
         rows = {row.key: row.metrics_dict() for row in ledger_rows}
@@ -327,7 +327,6 @@ def reproduce(
         runs += paper.table6_runs(seed_list, extra)
     out = Path(out)
     results, failed, runs = run_keyed(runs, out, workers, dask_address, progress)
-    out.mkdir(parents=True, exist_ok=True)  # (after the runs: see run_keyed)
     tables: dict[str, paper.Table] = {}
     if which in ("table2", "all"):
         tables["table2"], tables["table2_totals"] = paper.table2(results, runs)
@@ -390,7 +389,6 @@ def _study(which: str, a: StudyArgs) -> Reproduction:
     else:
         planned = sensitivity.runs(a.seeds, extra=a.extra)
     results, failed, runs = run_keyed(planned, a.out, a.workers, a.dask_address, a.progress)
-    a.out.mkdir(parents=True, exist_ok=True)  # (after the runs: see run_keyed)
     header = f"{len(a.seeds)} seeds"
     if which == "layers":
         rows = layers.summarise(results, runs)
